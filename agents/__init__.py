@@ -1,0 +1,1 @@
+"""Learned controllers (PPO, imitation of the MPC) and simple baselines."""

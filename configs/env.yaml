@@ -1,0 +1,66 @@
+# GuideDog-v0 defaults. Mirrors guide_env/config.py; gymnasium.make kwargs override any key.
+scenario: corridor
+traction: fcd
+locomotion: kinematic
+obs_mode: dict
+privileged: false
+rates: {physics_hz: 240.0, control_hz: 20.0}
+robot:
+  vx_min: -0.5
+  vx_max: 0.8
+  vy_max: 0.3
+  yaw_rate_max: 1.0
+  accel_max: [1.0, 1.0, 2.0]
+  mass: 25.6
+  drive_force_max: 125.0
+  drive_gain: 1000.0
+  yaw_torque_max: 40.0
+  yaw_gain: 60.0
+  d_cf: 0.35
+  body_circle_offset: 0.18
+  body_circle_radius: 0.2
+  base_height: 0.45
+  gait_hz: 2.0
+rope: {K: 200.0, L0: 0.8, damping: 5.0, inelastic_K: 3000.0, inelastic_damping: 60.0,
+  string_length: 0.3, hand_height: 0.9}
+fcd: {s_min: 0.05, s_max: 0.6, reel_speed_max: 0.5, loop_hz: 80.0, kp: 0.06, ki: 0.4,
+  command_max: 50.0, command_rate_max: 150.0, hold: false}
+human:
+  model: population
+  step_T: 0.2
+  F_th: 8.0
+  delta_F: 15.0
+  felt_force_tau: 0.1
+  radius: 0.3
+  height: 1.7
+  mass: 70.0
+  speed_max: 1.4
+  subject_mix: [-0.1, 1.1]
+  alpha_noise: 0.001
+  beta_noise: 0.005
+  step_hz: [1.6, 2.0]
+  reaction_delay: [0.15, 0.4]
+  heading_noise: [0.02, 0.08]
+  sway: [0.01, 0.03]
+  hesitation_prob: [0.0, 0.15]
+  hesitation_time: [0.2, 0.6]
+sensors:
+  detect_sigma_range: 0.05
+  detect_sigma_bearing: 0.03
+  detect_range: [0.3, 4.0]
+  detect_dropout: 0.02
+  loc_sigma_pos: 0.02
+  loc_sigma_yaw: 0.01
+  load_cell_sigma: 0.3
+  load_cell_hz: 80.0
+  lidar_beams: 72
+  lidar_range: 8.0
+  lidar_sigma: 0.01
+  lidar_bins: 24
+  lidar_height: 0.3
+episode: {time_limit: 150.0, goal_tolerance: 0.5, end_on_rope_contact: false, waypoints: 5,
+  waypoint_spacing: 0.5, history: 4, initial_rope_length: 1.1}
+reward: {progress: 1.0, force_rate: 0.5, heading_rate: 0.5, over_fmax: 0.5, state_change: 0.05,
+  collision: 1.0, rope_contact: 0.01, success: 1.0, force_rate_scale: 10.0, heading_rate_scale: 0.2,
+  f_max: 40.0}
+planner: {step_length: 0.25, heading_increment_deg: 15.0, max_dtheta_deg: 30.0, safety_margin: 0.1}

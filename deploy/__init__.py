@@ -1,0 +1,1 @@
+"""Deployment stack: hardware adapters, FCD serial driver, safety supervisor, run loop."""

@@ -1,0 +1,340 @@
+"""GuideEnv (``GuideDog-v0``): a Laikago leads a blind human through an FCD-controlled rope.
+
+Rates: physics ``rates.physics_hz`` (240), control/env step ``rates.control_hz`` (20), human
+decisions every ``human.step_T`` (0.2 s), FCD force loop ``fcd.loop_hz`` (80). One env step:
+
+    action -> clip, scale, rate-limit -> for each physics substep:
+        rope tension from the chain geometry; reel force loop; drive + rope force on the robot
+    -> human model on the felt force -> sensors -> UKF -> observation, reward, metrics
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pybullet as pb
+from gymnasium import spaces
+
+from guide_env import metrics as M
+from guide_env.config import EnvConfig, load_env_config
+from guide_env.controller import ActionScale, ScenarioInfo
+from guide_env.human import HumanModel, HumanParams
+from guide_env.maps import MapError
+from guide_env.observation import FLAT_KEYS, ObservationBuilder, observation_space
+from guide_env.planning import PlannerParams, plan_reference_path
+from guide_env.robot import KinematicLaikago, body_circles, fixed_point
+from guide_env.scenarios import Scenario, load_scenario
+from guide_env.sensors import Lidar, LoadCell, detect_human, localize
+from guide_env.traction import Traction, rope_forces
+from guide_env.walls import build_walls
+
+
+def _yaw(q: tuple[float, float, float, float]) -> float:
+    x, y, z, w = q
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class GuideEnv(gym.Env):
+    """Gymnasium env; keyword arguments override ``configs/env.yaml`` (nested dicts allowed)."""
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
+
+    def __init__(self, config: str | None = None, render_mode: str | None = None, **overrides: Any) -> None:
+        self.cfg: EnvConfig = load_env_config(config, **overrides)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.dt = 1.0 / self.cfg.rates.control_hz
+        self.physics_dt = 1.0 / self.cfg.rates.physics_hz
+        self.scale = ActionScale.from_config(self.cfg)
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+        self._dict_space = observation_space(self.cfg)
+        if self.cfg.obs_mode == "flat":
+            self.observation_space = spaces.flatten_space(spaces.Dict({k: self._dict_space[k] for k in FLAT_KEYS}))
+        else:
+            self.observation_space = self._dict_space
+        self.client = pb.connect(pb.GUI if render_mode == "human" else pb.DIRECT)
+        self._world_key: str | None = None
+        self.scenario: Scenario | None = None
+        self.traction = Traction(self.cfg.traction, self.cfg.rope, self.cfg.fcd, self.physics_dt)
+
+    # ----------------------------------------------------------------- world
+    def _build_world(self, scenario: Scenario) -> None:
+        pb.resetSimulation(physicsClientId=self.client)
+        pb.setGravity(0, 0, 0, physicsClientId=self.client)
+        pb.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSubSteps=1, physicsClientId=self.client)
+        self.walls = build_walls(self.client, scenario.grid)
+        self.robot = KinematicLaikago(self.client, self.cfg.robot)
+        h = self.cfg.human
+        shape = pb.createCollisionShape(pb.GEOM_CAPSULE, radius=h.radius, height=h.height - 2 * h.radius, physicsClientId=self.client)
+        visual = pb.createVisualShape(
+            pb.GEOM_CAPSULE, radius=h.radius, length=h.height - 2 * h.radius, rgbaColor=[0.9, 0.5, 0.2, 1], physicsClientId=self.client
+        )
+        self.human_body = pb.createMultiBody(h.mass, shape, visual, [0, 0, h.height / 2], physicsClientId=self.client)
+        pb.setCollisionFilterPair(self.robot.body, self.human_body, -1, -1, 0, physicsClientId=self.client)
+        self.lidar = Lidar(self.client, self.cfg.sensors)
+        self._wall_ids = set(self.walls)
+        self._world_key = scenario.name
+
+    def _place(self, scenario: Scenario) -> tuple[float, float, float]:
+        """Robot start: the scenario's, else ahead of the human on the reference path."""
+        if scenario.robot_start is not None:
+            return scenario.robot_start
+        path, rc = self.path, self.cfg.robot
+        for extra in (0.0, -0.2, 0.2, -0.3):
+            s = self.cfg.episode.initial_rope_length + extra
+            fx, fy = path.point_at(s)
+            ahead = np.array(path.point_at(s + 0.3)) - np.array([fx, fy])
+            yaw = math.atan2(ahead[1], ahead[0])
+            x, y = fx + rc.d_cf * math.cos(yaw), fy + rc.d_cf * math.sin(yaw)
+            circles = body_circles(x, y, yaw, rc)
+            if (scenario.grid.clearance(circles) >= rc.body_circle_radius).all():
+                return x, y, yaw
+        raise MapError(f"scenario {scenario.name}: no collision-free robot start ahead of the human; give robot_start")
+
+    # ----------------------------------------------------------------- reset
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self.episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
+        # Separate streams: the same seed gives every controller the same human and the same map.
+        human_rng = np.random.default_rng([self.episode_seed, 1])
+        self.sensor_rng = np.random.default_rng([self.episode_seed, 2])
+        scenario = self._resolve_scenario()
+        if self._world_key != scenario.name:
+            self._build_world(scenario)
+        self.scenario = scenario
+        hx, hy, hth = scenario.human_start
+        self.path = plan_reference_path(scenario.grid, (hx, hy, hth), scenario.goal, self._planner_params())
+        rx, ry, ryaw = self._place(scenario)
+        self.robot.reset(rx, ry, ryaw)
+        pb.resetBasePositionAndOrientation(self.human_body, [hx, hy, self.cfg.human.height / 2], [0, 0, 0, 1], physicsClientId=self.client)
+        pb.resetBaseVelocity(self.human_body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        self.human_params = HumanParams.paper() if self.cfg.human.model == "paper" else HumanParams.sample(self.cfg.human, human_rng)
+        self.human = HumanModel(self.cfg.human, self.human_params, self.dt, human_rng)
+        self.traction.reset()
+        self.load_cell = LoadCell(self.cfg.sensors, self.sensor_rng)
+        self.command = np.zeros(4)
+        self.t = 0.0
+        self.human_xy = np.array([hx, hy])
+        self.human_vel = np.zeros(2)
+        self._prev_rope_distance = self._rope_distance()
+        self._log = {k: [] for k in ("t", "force", "track", "q", "robot", "human", "string", "command", "est_mean", "est_cov")}
+        self._counters = {"human_collisions": 0, "robot_collisions": 0, "rope_contacts": 0}
+        self._path_s = 0.0
+        self._heading = hth
+        self._ref_time = max(self.path.length / 0.5, 1.0)
+        info = ScenarioInfo(scenario.name, scenario.grid, np.array(scenario.goal), self.path, self.cfg, self.dt)
+        self.scenario_info = info
+        self.observer = ObservationBuilder(self.cfg, info, privileged=self.cfg.privileged)
+        obs = self._observe()
+        self._record()
+        return self._format(obs), {"scenario": info, "human_params": self.human_params, "episode_seed": self.episode_seed}
+
+    def _resolve_scenario(self) -> Scenario:
+        if self.cfg.scenario == "random_office":
+            return load_scenario("random_office", seed=self.episode_seed)
+        return self.scenario or load_scenario(self.cfg.scenario)
+
+    def _planner_params(self) -> PlannerParams:
+        p, r = self.cfg.planner, self.cfg.robot
+        return PlannerParams(
+            step_length=p.step_length, heading_increment=math.radians(p.heading_increment_deg),
+            max_dtheta=math.radians(p.max_dtheta_deg), human_radius=self.cfg.human.radius,
+            safety_margin=p.safety_margin, d_cf=r.d_cf, robot_circle_radius=r.body_circle_radius,
+            robot_circle_offset=r.body_circle_offset,
+        )
+
+    # ------------------------------------------------------------------ step
+    def step(self, action: np.ndarray):
+        if self.scenario is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=float)
+        if a.shape != (4,):
+            raise ValueError(f"action must have shape (4,) = (vx, vy, yaw_rate, F_cmd), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        self._apply_command(self.scale.to_command(a))
+        tension = self._simulate()
+        self.t += self.dt
+        rope_vec = self.human_xy - np.array(self._fixed_point())
+        d = float(np.linalg.norm(rope_vec))
+        rope_dir = -rope_vec / d if d > 1e-9 else np.zeros(2)
+        q_before = self.human.q
+        self.human_vel = self.human.step(tension, rope_dir)
+        pb.resetBaseVelocity(self.human_body, [*self.human_vel, 0.0], [0, 0, 0], physicsClientId=self.client)
+        self.robot.level()
+        self.robot.animate(self.dt)
+        events = self._check_contacts()
+        obs = self._observe()
+        self._record()
+        terms = self._reward_terms(tension, q_before, events)
+        reward = float(sum(terms.values()))
+        success = float(np.linalg.norm(self.human_xy - np.asarray(self.scenario.goal))) < self.cfg.episode.goal_tolerance
+        collided = events["human_collision"] or events["robot_collision"]
+        terminated = bool(success or collided or (events["rope_contact"] and self.cfg.episode.end_on_rope_contact))
+        if success:
+            terms["success"] = self.cfg.reward.success
+            reward += terms["success"]
+        truncated = bool(not terminated and self.t >= self.cfg.episode.time_limit - 1e-9)
+        info: dict[str, Any] = {"reward_terms": terms, "human_state": self.human.q, "tension": tension, "t": self.t}
+        if terminated or truncated:
+            info["metrics"] = self.episode_metrics(success)
+        return self._format(obs), reward, terminated, truncated, info
+
+    def _apply_command(self, target: np.ndarray) -> None:
+        # The same rate limits for every controller: the robot and the reel cannot jump.
+        limits = np.array([*self.cfg.robot.accel_max, self.cfg.fcd.command_rate_max]) * self.dt
+        self.command = self.command + np.clip(target - self.command, -limits, limits)
+        self.robot.command = self.command[:3]
+        self.traction.command = float(self.command[3])
+
+    def _fixed_point(self) -> tuple[float, float]:
+        x, y, yaw = self.robot.pose()
+        return fixed_point(x, y, yaw, self.cfg.robot.d_cf)
+
+    def _rope_distance(self) -> float:
+        fx, fy = self._fixed_point()
+        return math.hypot(self.human_xy[0] - fx, self.human_xy[1] - fy)
+
+    def _simulate(self) -> float:
+        """Physics substeps; only the rope, reel and drives run in Python here."""
+        c, body, d_cf = self.client, self.robot.body, self.cfg.robot.d_cf
+        hx, hy = self.human_xy
+        hvx, hvy = self.human_vel
+        dt = self.physics_dt
+        prev_d = self._prev_rope_distance
+        tension = 0.0
+        for _ in range(self.cfg.substeps):
+            pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
+            lin, ang = pb.getBaseVelocity(body, physicsClientId=c)
+            yaw = _yaw(orn)
+            cy, sy = math.cos(yaw), math.sin(yaw)
+            fx, fy = pos[0] - d_cf * cy, pos[1] - d_cf * sy
+            dist = math.hypot(hx - fx, hy - fy)
+            tension = self.traction.substep(dist, (dist - prev_d) / dt, self.load_cell)
+            prev_d = dist
+            (frx, fry), _ = rope_forces((fx, fy), (hx, hy), tension)
+            torque = (fx - pos[0]) * fry - (fy - pos[1]) * frx
+            self.robot.drive(pos, yaw, lin, ang[2], (frx, fry), torque)
+            pb.stepSimulation(physicsClientId=c)
+            hx, hy = hx + hvx * dt, hy + hvy * dt
+        self._prev_rope_distance = prev_d
+        pos, _ = pb.getBasePositionAndOrientation(self.human_body, physicsClientId=c)
+        self.human_xy = np.array(pos[:2])
+        return tension
+
+    def _check_contacts(self) -> dict[str, bool]:
+        c = self.client
+        robot_hit = any(cp[2] in self._wall_ids for cp in pb.getContactPoints(bodyA=self.robot.body, physicsClientId=c))
+        human_hit = any(cp[2] in self._wall_ids for cp in pb.getContactPoints(bodyA=self.human_body, physicsClientId=c))
+        x, y, yaw = self.robot.pose()
+        gap = np.linalg.norm(body_circles(x, y, yaw, self.cfg.robot) - self.human_xy, axis=1).min()
+        human_hit = human_hit or gap < self.cfg.human.radius + self.cfg.robot.body_circle_radius
+        rope = not self.scenario.grid.segment_is_free(self._fixed_point(), self.human_xy)
+        for key, hit in (("human_collisions", human_hit), ("robot_collisions", robot_hit), ("rope_contacts", rope)):
+            self._counters[key] += int(hit)
+        return {"human_collision": human_hit, "robot_collision": robot_hit, "rope_contact": rope}
+
+    # ------------------------------------------------------- observation
+    def _observe(self) -> dict[str, np.ndarray]:
+        rng = self.sensor_rng
+        pose = self.robot.pose()
+        vel = self.robot.velocity()
+        detection = detect_human(pose, self.human_xy, self.scenario.grid, self.cfg.sensors, rng)
+        return self.observer.update(
+            pose_measured=localize(pose, self.cfg.sensors, rng),
+            velocity_world=vel,
+            detection=detection,
+            force_measured=self.traction.state.measured,
+            string_length=self.traction.state.string_length,
+            lidar=self.lidar.scan(*pose, rng),
+            command=self.command,
+            truth={"human": self.human_xy, "human_velocity": self.human_vel, "walking": self.human.q, "pose": pose},
+        )
+
+    def _format(self, obs: dict[str, np.ndarray]):
+        if self.cfg.obs_mode == "flat":
+            return spaces.flatten(spaces.Dict({k: self._dict_space[k] for k in FLAT_KEYS}), {k: obs[k] for k in FLAT_KEYS})
+        return obs
+
+    # ------------------------------------------------------ reward, metrics
+    def _track(self) -> np.ndarray:
+        return self.human_xy - self.human.sway_offset
+
+    def _record(self) -> None:
+        log = self._log
+        log["t"].append(self.t)
+        log["force"].append(self.traction.state.tension)
+        log["track"].append(self._track())
+        log["q"].append(self.human.q)
+        log["robot"].append(self.robot.pose())
+        log["human"].append(self.human_xy.copy())
+        log["string"].append(self.traction.state.string_length)
+        log["command"].append(self.command.copy())
+        mean, cov = self.observer.estimate()
+        log["est_mean"].append(mean)
+        log["est_cov"].append(cov)
+
+    def _reward_terms(self, tension: float, q_before: int, events: dict[str, bool]) -> dict[str, float]:
+        r, log = self.cfg.reward, self._log
+        s_new = self.path.project(self._track(), hint_s=self._path_s)
+        progress = (s_new - self._path_s) / self.path.length
+        self._path_s = s_new
+        f_dot = (log["force"][-1] - log["force"][-2]) / self.dt
+        heading_rate = self._heading_rate() if self.human.q or q_before else 0.0
+        w = self.dt / self._ref_time
+        return {
+            "progress": r.progress * progress,
+            "force_rate": -r.force_rate * (f_dot / r.force_rate_scale) ** 2 * w,
+            "heading_rate": -r.heading_rate * (heading_rate / r.heading_rate_scale) ** 2 * w,
+            "over_fmax": -r.over_fmax * float(tension > r.f_max) * w,
+            "state_change": -r.state_change * float(self.human.q != q_before),
+            "collision": -r.collision * float(events["human_collision"] or events["robot_collision"]),
+            "rope_contact": -r.rope_contact * float(events["rope_contact"]),
+        }
+
+    def _heading_rate(self) -> float:
+        """Heading rate from the walked track, sampled once per human step as the metric is."""
+        n = self.human.steps_per_decision
+        track = self._log["track"]
+        if len(track) <= n or (len(track) - 1) % n:
+            return 0.0
+        step = track[-1] - track[-1 - n]
+        if np.linalg.norm(step) < M.MIN_STEP:
+            return 0.0
+        heading = math.atan2(step[1], step[0])
+        d = math.atan2(math.sin(heading - self._heading), math.cos(heading - self._heading))
+        self._heading = heading
+        # Spread over the ticks of the step so the per-tick cost integrates to the metric.
+        return d / self.cfg.human.step_T
+
+    def episode_metrics(self, success: bool) -> dict[str, float]:
+        log = self._log
+        return M.episode_metrics(
+            force=np.array(log["force"]), positions=np.array(log["track"]), q=np.array(log["q"]), dt=self.dt,
+            f_max=self.cfg.reward.f_max, success=success, time_to_goal=self.t if success else float("nan"),
+            **self._counters,
+        )
+
+    @property
+    def episode_log(self) -> dict[str, np.ndarray]:
+        """Ground-truth series of the episode so far, at the control rate (for plots and evaluation)."""
+        return {k: np.array(v) for k, v in self._log.items()}
+
+    # ------------------------------------------------------------ render
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        x, y, yaw = self.robot.pose()
+        view = pb.computeViewMatrixFromYawPitchRoll([x, y, 0.3], 4.5, math.degrees(yaw) - 90, -50, 0, 2, physicsClientId=self.client)
+        proj = pb.computeProjectionMatrixFOV(60, 4 / 3, 0.1, 30, physicsClientId=self.client)
+        _, _, rgba, _, _ = pb.getCameraImage(320, 240, view, proj, renderer=pb.ER_TINY_RENDERER, physicsClientId=self.client)
+        return np.asarray(rgba, dtype=np.uint8).reshape(240, 320, 4)[:, :, :3]
+
+    def close(self) -> None:
+        if getattr(self, "client", None) is not None and pb.isConnected(self.client):
+            pb.disconnect(self.client)
+        self.client = None

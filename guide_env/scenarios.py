@@ -1,0 +1,250 @@
+"""Scenarios: a map, the human's start and goal, and optionally the robot's start.
+
+A scenario file is YAML: ``map`` (path of a map_server YAML, relative to the scenario file),
+``human_start: [x, y, heading]``, ``robot_start: [x, y, yaw]`` (optional), ``goal: [x, y]``.
+Built-ins live in ``configs/scenarios/``; ``random_office`` (or ``random_office:SEED``) is
+drawn by :func:`random_office`. Regenerate the built-in maps with
+``python -m guide_env.scenarios --write-builtins``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from guide_env.config import CONFIG_DIR
+from guide_env.fileio import atomic_write_text
+from guide_env.maps import MapError, OccupancyGrid, load_map, save_map
+
+SCENARIO_DIR = CONFIG_DIR / "scenarios"
+BUILTINS = ("corridor", "l_turn", "doorway", "paper_route")
+RESOLUTION = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    name: str
+    grid: OccupancyGrid
+    human_start: tuple[float, float, float]
+    goal: tuple[float, float]
+    robot_start: tuple[float, float, float] | None = None
+
+
+def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
+    """A built-in name, ``random_office[:SEED]``, or the path of a scenario YAML."""
+    if name_or_path.startswith("random_office"):
+        _, _, fixed = name_or_path.partition(":")
+        if fixed:
+            try:
+                seed = int(fixed)
+            except ValueError:
+                raise MapError(f"random_office seed must be an integer, got {fixed!r}") from None
+        return random_office(0 if seed is None else seed)
+    path = SCENARIO_DIR / f"{name_or_path}.yaml" if name_or_path in BUILTINS else Path(name_or_path)
+    if not path.exists():
+        raise MapError(
+            f"scenario {name_or_path!r} is neither a built-in {BUILTINS + ('random_office',)} nor an existing file"
+        )
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise MapError(f"scenario {path} is not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise MapError(f"scenario {path} must be a mapping with map, human_start, goal")
+    allowed = {"map", "human_start", "robot_start", "goal", "name"}
+    unknown = set(data) - allowed
+    if unknown:
+        raise MapError(f"scenario {path}: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
+    missing = {"map", "human_start", "goal"} - set(data)
+    if missing:
+        raise MapError(f"scenario {path} lacks required keys {sorted(missing)}")
+    grid = load_map(path.parent / str(data["map"]))
+    robot = data.get("robot_start")
+    return check_scenario(
+        Scenario(
+            name=str(data.get("name", path.stem)),
+            grid=grid,
+            human_start=_vector(data["human_start"], 3, "human_start", path),
+            goal=_vector(data["goal"], 2, "goal", path),
+            robot_start=None if robot is None else _vector(robot, 3, "robot_start", path),
+        )
+    )
+
+
+def _vector(value: object, n: int, key: str, path: Path) -> tuple[float, ...]:
+    if not (isinstance(value, list) and len(value) == n and all(isinstance(v, (int, float)) for v in value)):
+        raise MapError(f"scenario {path}: {key} must be a list of {n} numbers, got {value!r}")
+    return tuple(float(v) for v in value)
+
+
+def check_scenario(sc: Scenario, human_radius: float = 0.3) -> Scenario:
+    """Reject starts inside obstacles and goals the human cannot reach."""
+    grid = sc.grid
+    hs, goal = np.array(sc.human_start[:2]), np.array(sc.goal)
+    for label, xy in (("human_start", hs), ("goal", goal)):
+        if not grid.is_free(xy):
+            raise MapError(f"scenario {sc.name}: {label} {tuple(xy)} is inside an obstacle or unknown space")
+    if grid.clearance(hs) < human_radius:
+        raise MapError(
+            f"scenario {sc.name}: human_start {tuple(hs)} is {grid.clearance(hs):.2f} m from a wall, "
+            f"closer than the human's radius {human_radius} m"
+        )
+    if sc.robot_start is not None and not grid.is_free(np.array(sc.robot_start[:2])):
+        raise MapError(f"scenario {sc.name}: robot_start {sc.robot_start[:2]} is inside an obstacle")
+    if not grid.connected(hs, goal):
+        raise MapError(f"scenario {sc.name}: the goal {tuple(goal)} cannot be reached from human_start {tuple(hs)}")
+    return sc
+
+
+class _Canvas:
+    """Carves free rectangles out of unknown space: walls are whatever borders free cells."""
+
+    def __init__(self, width: float, height: float, resolution: float = RESOLUTION) -> None:
+        self.res = resolution
+        self.free = np.zeros((round(height / resolution), round(width / resolution)), dtype=bool)
+        self.occupied = np.zeros_like(self.free)
+
+    def _slices(self, x0: float, x1: float, y0: float, y1: float) -> tuple[slice, slice]:
+        r = self.res
+        return slice(round(y0 / r), round(y1 / r)), slice(round(x0 / r), round(x1 / r))
+
+    def carve(self, x0: float, x1: float, y0: float, y1: float) -> None:
+        self.free[self._slices(x0, x1, y0, y1)] = True
+
+    def block(self, x0: float, x1: float, y0: float, y1: float) -> None:
+        s = self._slices(x0, x1, y0, y1)
+        self.free[s] = False
+        self.occupied[s] = True
+
+    def grid(self) -> OccupancyGrid:
+        # Carved maps draw their walls as occupied, as a map_server map of a drawn plan would.
+        from scipy import ndimage
+
+        walls = ndimage.binary_dilation(self.free, np.ones((5, 5), bool)) & ~self.free
+        return OccupancyGrid(free=self.free.copy(), occupied=self.occupied | walls, resolution=self.res)
+
+
+def _builtin(name: str) -> tuple[OccupancyGrid, dict]:
+    """The geometry of each built-in, offset by a 1 m margin of unknown space.
+
+    Each goal leaves room ahead for the robot, which leads the human by about 1.6 m.
+    """
+    m = 1.0
+    if name == "corridor":
+        c = _Canvas(14 + 2 * m, 1.5 + 2 * m)
+        c.carve(m, m + 14, m, m + 1.5)
+        spec = {"human_start": [m + 1.0, m + 0.75, 0.0], "goal": [m + 11.0, m + 0.75]}
+    elif name == "l_turn":
+        c = _Canvas(9 + 2 * m, 9 + 2 * m)
+        c.carve(m, m + 9, m, m + 1.5)
+        c.carve(m + 7.5, m + 9, m, m + 9)
+        spec = {"human_start": [m + 1.0, m + 0.75, 0.0], "goal": [m + 8.25, m + 6.5]}
+    elif name == "doorway":
+        c = _Canvas(10.2 + 2 * m, 5 + 2 * m)
+        c.carve(m, m + 5, m, m + 5)
+        c.carve(m + 5.2, m + 10.2, m, m + 5)
+        c.carve(m + 5, m + 5.2, m + 1.95, m + 3.05)  # the 1.1 m door
+        spec = {"human_start": [m + 1.0, m + 1.5, 0.0], "goal": [m + 7.5, m + 3.0]}
+    elif name == "paper_route":
+        # Elevator lobby -> 1.1 m door -> 1.5 m corridor with an L-bend -> 1.3 m door
+        # -> 1.0 m corridor -> lab. Doors sit in line with the corridors they join; the one bend
+        # is corridor to corridor, as at the paper's turn out of the lobby's corridor.
+        c = _Canvas(14 + 2 * m, 18 + 2 * m)
+        c.carve(m, m + 4, m, m + 4)  # lobby
+        c.carve(m + 4, m + 4.2, m + 1.45, m + 2.55)  # 1.1 m door
+        c.carve(m + 4.2, m + 11, m + 1.25, m + 2.75)  # 1.5 m corridor, east
+        c.carve(m + 9.5, m + 11, m + 1.25, m + 8)  # 1.5 m corridor, north after the bend
+        c.carve(m + 9.6, m + 10.9, m + 8, m + 8.2)  # 1.3 m door
+        c.carve(m + 9.75, m + 10.75, m + 8.2, m + 13)  # 1.0 m corridor
+        c.carve(m + 7, m + 14, m + 13, m + 18)  # lab
+        spec = {"human_start": [m + 1.0, m + 2.0, 0.0], "goal": [m + 11.5, m + 15.0]}
+    else:
+        raise MapError(f"no built-in scenario {name!r}; built-ins are {BUILTINS}")
+    return c.grid(), spec
+
+
+def write_builtins(directory: Path = SCENARIO_DIR) -> None:
+    directory.mkdir(parents=True, exist_ok=True)
+    for name in BUILTINS:
+        grid, spec = _builtin(name)
+        save_map(grid, directory / f"{name}_map.yaml")
+        body = {"name": name, "map": f"{name}_map.yaml", **spec}
+        atomic_write_text(directory / f"{name}.yaml", yaml.safe_dump(body, sort_keys=False))
+
+
+def random_office(seed: int) -> Scenario:
+    """A seeded office: rooms on both sides of a corridor, doors 0.9-1.3 m, clutter in rooms."""
+    rng = np.random.default_rng([seed, 0x0FF1CE])
+    for _ in range(20):
+        sc = _draw_office(rng, seed)
+        try:
+            return check_scenario(sc)
+        except MapError:
+            continue
+    raise MapError(f"random_office({seed}) drew no feasible office in 20 tries")
+
+
+def _draw_office(rng: np.random.Generator, seed: int) -> Scenario:
+    m, wall = 1.0, 0.2
+    corridor_w = rng.uniform(1.0, 2.0)
+    n_rooms = int(rng.integers(2, 5))
+    room_w = rng.uniform(3.5, 5.0, size=n_rooms)
+    room_d = rng.uniform(3.5, 5.0, size=2)
+    length = float(room_w.sum() + wall * (n_rooms + 1))
+    height = room_d[0] + room_d[1] + corridor_w + 2 * wall
+    c = _Canvas(length + 2 * m, height + 2 * m)
+    y_c0 = m + room_d[0] + wall
+    c.carve(m, m + length, y_c0, y_c0 + corridor_w)
+    rooms: list[tuple[float, float, float, float]] = []
+    x = m + wall
+    for w in room_w:
+        for side in (0, 1):
+            y0, y1 = (m, m + room_d[0]) if side == 0 else (y_c0 + corridor_w + wall, y_c0 + corridor_w + wall + room_d[1])
+            c.carve(x, x + w, y0, y1)
+            door = rng.uniform(0.9, 1.3)
+            dx = rng.uniform(x + 0.3, x + w - 0.3 - door)
+            if side == 0:
+                c.carve(dx, dx + door, y1, y_c0)
+            else:
+                c.carve(dx, dx + door, y_c0 + corridor_w, y0)
+            # Clutter keeps to the far half of a room so doors stay passable.
+            for _ in range(int(rng.integers(0, 3))):
+                bw, bd = rng.uniform(0.4, 1.0, size=2)
+                bx = rng.uniform(x + 0.2, x + w - 0.2 - bw)
+                by = y0 + 0.2 if side == 0 else y1 - 0.2 - bd
+                c.block(bx, bx + bw, by, by + bd)
+            rooms.append((x, x + w, y0, y1))
+        x += w + wall
+    grid = c.grid()
+    start_room, goal_room = rng.choice(len(rooms), size=2, replace=False)
+    start = _room_point(grid, rooms[start_room], rng, 0.7)
+    goal = _room_point(grid, rooms[goal_room], rng, 0.5)
+    heading = float(rng.uniform(-np.pi, np.pi))
+    return Scenario(f"random_office:{seed}", grid, (start[0], start[1], heading), (goal[0], goal[1]))
+
+
+def _room_point(grid: OccupancyGrid, room: tuple[float, float, float, float], rng: np.random.Generator, clearance: float) -> tuple[float, float]:
+    x0, x1, y0, y1 = room
+    for _ in range(200):
+        p = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+        if grid.clearance(p) >= clearance:
+            return float(p[0]), float(p[1])
+    return (x0 + x1) / 2, (y0 + y1) / 2
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description="Write the built-in scenario maps into configs/scenarios/.")
+    parser.add_argument("--write-builtins", action="store_true", help="regenerate the built-in YAML + PGM files")
+    args = parser.parse_args()
+    if not args.write_builtins:
+        parser.error("nothing to do: pass --write-builtins")
+    write_builtins()
+    print(f"wrote {len(BUILTINS)} built-in scenarios to {SCENARIO_DIR}")
+
+
+if __name__ == "__main__":
+    main()

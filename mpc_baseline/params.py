@@ -1,0 +1,169 @@
+"""Parameters of the two-stage MPC and the identification (defaults: DESIGN.md).
+
+`load_mpc_config` reads `configs/mpc.yaml`; every key is optional, an unknown key
+or a value of the wrong kind is a ValueError naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+@dataclass(frozen=True)
+class RobotGeometry:
+    """Key points of the robot (paper Fig. 1b) and the human's expansion circle."""
+
+    d_cf: float = 0.35  # fixed point of the traction device behind the centre (m)
+    circle_offset: float = 0.18  # body circles at +-offset along the body axis (m)
+    r_d: float = 0.2  # robot circle radius (m)
+    r_h: float = 0.3  # human circle radius (m)
+    d_s: float = 0.1  # safety margin (m)
+    r_obs: float = 0.025  # obstacle point radius: half the grid resolution (m)
+    rope_clearance: float = 0.05  # rope segment to obstacle point, besides r_obs (m)
+
+
+@dataclass(frozen=True)
+class IpoptOptions:
+    """IPOPT settings; no CPU-time cap so that solves are deterministic."""
+
+    max_iter: int = 100
+    tol: float = 1e-6
+    acceptable_tol: float = 1e-4
+    acceptable_iter: int = 5
+    mu_init: float = 1e-2
+    hessian_approximation: str = "exact"
+    warm_start: bool = True
+    linear_solver: str = "mumps"
+
+
+@dataclass(frozen=True)
+class HumanPlannerParams:
+    """Stage 1: force-based human motion planner (paper, Motion Planning 1)."""
+
+    N: int = 15
+    T: float = 0.2
+    F_min: float = 2.0
+    F_max: float = 40.0
+    F_th: float = 8.0
+    delta_F: float = 15.0  # N/s; a change of delta_F*T in one step starts or stops walking
+    guard_margin: float = 0.05  # N kept between planned forces and the switching thresholds
+    l_min: float = 0.9
+    l_max: float = 1.6
+    phi_F: float = math.radians(30.0)  # max force direction change per step
+    phi_theta: float = math.radians(60.0)  # max angle between force and yaw
+    K: float = 200.0  # rope stiffness (N/m)
+    Q_t: tuple[float, float] = (20.0, 20.0)  # terminal weight (diagonal)
+    Q_h: tuple[float, float] = (10.0, 10.0)  # path tracking weight (diagonal)
+    Q_F: tuple[float, float] = (0.05, 0.05)  # force smoothness weight (diagonal)
+    w_dtheta: float = 2.0
+    w_l: float = 0.002
+    n_obstacles: int = 16
+    obstacle_spacing: float = 0.1  # min spacing of the selected obstacle points (m)
+    softmin_sharpness: float = 100.0  # 1/m; the smooth min is conservative by <= log(n)/sharpness
+    max_schedule_tries: int = 5  # NLP solves per plan() at most
+    geometry: RobotGeometry = field(default_factory=RobotGeometry)
+    ipopt: IpoptOptions = field(default_factory=IpoptOptions)
+
+
+@dataclass(frozen=True)
+class RobotMPCParams:
+    """Stage 2: robot trajectory tracking MPC (paper, Motion Planning 2)."""
+
+    M: int = 10
+    T: float = 0.05
+    Q_d: tuple[float, float, float] = (20.0, 20.0, 2.0)  # x, y, yaw (yaw via 2(1-cos))
+    R_d: tuple[float, float, float] = (0.5, 0.5, 0.1)
+    D_walking: tuple[float, float, float] = (0.85, 0.85, 0.9)
+    vx_min: float = -0.5
+    vx_max: float = 0.8
+    vy_max: float = 0.3
+    omega_max: float = 1.0
+    n_obstacles: int = 16
+    obstacle_spacing: float = 0.1
+    softmin_sharpness: float = 100.0
+    geometry: RobotGeometry = field(default_factory=RobotGeometry)
+    ipopt: IpoptOptions = field(default_factory=lambda: IpoptOptions(max_iter=50))
+
+
+@dataclass(frozen=True)
+class IdentificationParams:
+    """Adaptive identification of v = alpha*F + beta (paper, Adaptive Parameter Estimation)."""
+
+    cutoff_hz: float = 1.0  # Butterworth low-pass cut-off
+    filter_order: int = 2
+    F_walk_min: float = 8.0  # samples below this force are not used (standing region)
+    v_walk_min: float = 0.02  # samples slower than this are standing (m/s)
+    accel: float = 0.2  # manoeuvre: robot acceleration (m/s^2)
+    v_hold: float = 0.7  # manoeuvre: cruise speed (m/s)
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """configs/mpc.yaml: one `geometry` section, shared by both stages."""
+
+    geometry: RobotGeometry = field(default_factory=RobotGeometry)
+    human: HumanPlannerParams = field(default_factory=HumanPlannerParams)
+    robot: RobotMPCParams = field(default_factory=RobotMPCParams)
+    identification: IdentificationParams = field(default_factory=IdentificationParams)
+
+
+def _build(cls: type, data: Any, where: str) -> Any:
+    """Dataclass from a mapping, recursing into dataclass fields; names bad keys."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    defaults = cls()
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key not in fields:
+            raise ValueError(f"{where}.{key}: unknown key (known: {sorted(fields)})")
+        default = getattr(defaults, key)
+        name = f"{where}.{key}"
+        if dataclasses.is_dataclass(default):
+            kwargs[key] = _build(type(default), value, name)
+        elif isinstance(default, tuple):
+            if not isinstance(value, (list, tuple)) or len(value) != len(default):
+                raise ValueError(f"{name}: expected a list of {len(default)} numbers")
+            kwargs[key] = tuple(_number(v, name) for v in value)
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ValueError(f"{name}: expected true or false")
+            kwargs[key] = value
+        elif isinstance(default, int):
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise ValueError(f"{name}: expected a positive integer")
+            kwargs[key] = value
+        elif isinstance(default, float):
+            kwargs[key] = _number(value, name)
+        else:
+            if not isinstance(value, type(default)):
+                raise ValueError(f"{name}: expected {type(default).__name__}")
+            kwargs[key] = value
+    return cls(**kwargs)
+
+
+def _number(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def load_mpc_config(path: str | Path) -> MPCConfig:
+    """Read an MPC YAML config (SI units, angles in radians)."""
+    with open(path, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh) or {}
+    for stage in ("human", "robot"):
+        if isinstance(data.get(stage), dict) and "geometry" in data[stage]:
+            raise ValueError(f"mpc.{stage}.geometry: set the shared top-level `geometry` instead")
+    cfg = _build(MPCConfig, data, "mpc")
+    return dataclasses.replace(
+        cfg,
+        human=dataclasses.replace(cfg.human, geometry=cfg.geometry),
+        robot=dataclasses.replace(cfg.robot, geometry=cfg.geometry),
+    )

@@ -1,0 +1,237 @@
+"""Stage 2: robot trajectory-tracking MPC (paper, Motion Planning 2), and the
+obstacle geometry shared with stage 1.
+
+State (x^d, y^d, theta), input u = (vx, vy, omega) in the body frame,
+x_{k+1} = x_k + D R_z(theta_k) u_k T, D = diag(0.85, 0.85, 0.9) while the human
+walks (pulled robot), identity while standing. Cost: sum over k = 1..M of
+||x_k - x_k*||^2_Qd (the yaw error as 2(1 - cos), so no wrapping) plus
+sum_k ||u_k||^2_Rd. The paper's sum runs k = 0..M-1; its k = 0 term is a
+constant, so we count k = M instead and every input pays for its effect.
+
+Obstacles: the two body circles keep d_s + r_d + r_obs from a fixed number of map
+points (parameters, so the NLP is built once). A point the current pose already
+violates is relaxed to its current distance: the robot may not get closer but
+is not asked to jump out, so u = 0 is always feasible.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .params import IpoptOptions, RobotGeometry, RobotMPCParams
+
+_FAR = 1e3  # padding points sit this far from the anchors (m)
+
+
+def ipopt_options(opts: IpoptOptions) -> dict:
+    """nlpsol options for IPOPT: quiet, iteration-capped, no time cap."""
+    ipopt = {
+        "print_level": 0,
+        "sb": "yes",
+        "max_iter": opts.max_iter,
+        "tol": opts.tol,
+        "acceptable_tol": opts.acceptable_tol,
+        "acceptable_iter": opts.acceptable_iter,
+        "mu_init": opts.mu_init,
+        "hessian_approximation": opts.hessian_approximation,
+        "linear_solver": opts.linear_solver,
+    }
+    if opts.warm_start:
+        ipopt.update(
+            {
+                "warm_start_init_point": "yes",
+                "warm_start_bound_push": 1e-6,
+                "warm_start_mult_bound_push": 1e-6,
+            }
+        )
+    return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
+
+
+def softmin(d2: ca.SX, r_req: ca.SX, sharpness: float) -> ca.SX:
+    """Smooth minimum over points of clearance d_j - r_j (d2: squared distances, 1 x n).
+
+    One constraint softmin >= 0 per circle and step instead of one per point:
+    the log-sum-exp lies below the true minimum (by at most log(n)/sharpness,
+    when n points are equally close), so it implies every per-point constraint
+    while IPOPT handles 16x fewer rows (the per-point form costs ~3x the time).
+    """
+    gap = ca.sqrt(d2 + 1e-10) - r_req
+    low = ca.mmin(gap)
+    return low - ca.log(ca.sum2(ca.exp(-sharpness * (gap - low)))) / sharpness
+
+
+def body_circles(xd: np.ndarray, theta: np.ndarray, geom: RobotGeometry) -> np.ndarray:
+    """Centres of the two robot circles, shape (..., 2, 2): [front, rear]."""
+    e = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    off = geom.circle_offset * e
+    return np.stack([xd + off, xd - off], axis=-2)
+
+
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of points p (n, 2) to the segment a-b (each (2,))."""
+    ab = b - a
+    t = np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+
+def select_obstacles(
+    points: np.ndarray, anchors: np.ndarray, n: int, min_spacing: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The n map points nearest the anchors (the predicted circle centres).
+
+    Greedy in order of distance, skipping points closer than min_spacing to one
+    already taken, so a wall is covered over a longer stretch; keep
+    min_spacing below twice the rope clearance so the rope cannot slip between
+    two chosen points. Returns (n, 2) points, padded far away, and a mask of the
+    real ones.
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    if not np.all(np.isfinite(points)):
+        raise ValueError("obstacles: contains NaN or infinite coordinates")
+    chosen: list[np.ndarray] = []
+    if len(points):
+        dist, _ = cKDTree(anchors).query(points)
+        for idx in np.argsort(dist, kind="stable"):
+            p = points[idx]
+            if all(np.hypot(*(p - c)) >= min_spacing for c in chosen):
+                chosen.append(p)
+                if len(chosen) == n:
+                    break
+    out = np.tile(anchors.mean(axis=0) + _FAR, (n, 1))
+    mask = np.zeros(n, dtype=bool)
+    if chosen:
+        out[: len(chosen)] = np.asarray(chosen)
+        mask[: len(chosen)] = True
+    return out, mask
+
+
+@dataclass
+class RobotPlan:
+    u: np.ndarray  # (M, 3) body-frame (vx, vy, omega)
+    x: np.ndarray  # (M+1, 3) predicted (x, y, theta), x[0] the current pose
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+
+
+class RobotMPC:
+    """Tracking MPC of the robot pose; build once, call solve() every control step."""
+
+    def __init__(self, params: RobotMPCParams | None = None) -> None:
+        self.params = p = params or RobotMPCParams()
+        M, n = p.M, p.n_obstacles
+        g = p.geometry
+        self._radius = g.d_s + g.r_d + g.r_obs
+
+        U = ca.SX.sym("u", 3, M)
+        X = ca.SX.sym("x", 3, M)  # states 1..M (multiple shooting)
+        x0 = ca.SX.sym("x0", 3)
+        ref = ca.SX.sym("ref", 3, M + 1)
+        obs = ca.SX.sym("obs", 2, n)
+        r_req = ca.SX.sym("r_req", 1, n)  # required clearance per point
+        dvec = ca.SX.sym("D", 3)
+
+        Qd, Rd = p.Q_d, p.R_d
+        cost = 0
+        dyn, clear = [], []
+        prev = x0
+        for k in range(M):
+            th = prev[2]
+            c, s = ca.cos(th), ca.sin(th)
+            u = U[:, k]
+            vel = ca.vertcat(c * u[0] - s * u[1], s * u[0] + c * u[1], u[2])
+            dyn.append(X[:, k] - (prev + dvec * vel * p.T))
+            xk = X[:, k]
+            e = xk - ref[:, k + 1]
+            cost += Qd[0] * e[0] ** 2 + Qd[1] * e[1] ** 2 + Qd[2] * 2 * (1 - ca.cos(e[2]))
+            cost += Rd[0] * u[0] ** 2 + Rd[1] * u[1] ** 2 + Rd[2] * u[2] ** 2
+            head = ca.vertcat(ca.cos(xk[2]), ca.sin(xk[2])) * g.circle_offset
+            for centre in (xk[:2] + head, xk[:2] - head):
+                clear.append(softmin(ca.sum1((obs - ca.repmat(centre, 1, n)) ** 2), r_req, p.softmin_sharpness))
+            prev = xk
+
+        w = ca.vertcat(ca.vec(U), ca.vec(X))
+        gexpr = ca.vertcat(*dyn, *clear)
+        par = ca.vertcat(x0, ca.vec(ref), ca.vec(obs), ca.vec(r_req), dvec)
+        self._n_dyn = 3 * M
+        self._solver = ca.nlpsol(
+            "robot_mpc", "ipopt", {"x": w, "f": cost, "g": gexpr, "p": par}, ipopt_options(p.ipopt)
+        )
+        inf = np.inf
+        lbu = np.tile([p.vx_min, -p.vy_max, -p.omega_max], M)
+        ubu = np.tile([p.vx_max, p.vy_max, p.omega_max], M)
+        self._lbx = np.concatenate([lbu, np.full(3 * M, -inf)])
+        self._ubx = np.concatenate([ubu, np.full(3 * M, inf)])
+        self._lbg = np.zeros(gexpr.shape[0])
+        self._ubg = np.concatenate([np.zeros(self._n_dyn), np.full(gexpr.shape[0] - self._n_dyn, inf)])
+        self._warm: dict[str, np.ndarray] | None = None
+
+    def reset(self) -> None:
+        """Forget the warm start (new episode)."""
+        self._warm = None
+
+    def solve(
+        self, x0: np.ndarray, ref: np.ndarray, obstacles: np.ndarray, walking: bool
+    ) -> RobotPlan:
+        """Track ref (M+1, 3) from pose x0 (3,); obstacles (n, 2) map points, any n."""
+        p = self.params
+        M = p.M
+        x0 = _finite(x0, (3,), "x0")
+        ref = _finite(ref, (M + 1, 3), "ref").copy()
+        # keep the reference yaw on the branch of the current yaw (the cost is wrap-free,
+        # but the warm start and the returned angles stay continuous this way)
+        ref[:, 2] = x0[2] + np.unwrap((ref[:, 2] - x0[2] + np.pi) % (2 * np.pi) - np.pi)
+
+        anchors = np.concatenate([ref[:, :2], x0[None, :2]])
+        anchors = body_circles(anchors, np.concatenate([ref[:, 2], [x0[2]]]), p.geometry).reshape(-1, 2)
+        obs, mask = select_obstacles(obstacles, anchors, p.n_obstacles, p.obstacle_spacing)
+        d0 = np.linalg.norm(obs[None, :, :] - body_circles(x0[:2], x0[2], p.geometry)[:, None, :], axis=2).min(0)
+        r_req = np.where(mask, np.maximum(np.minimum(self._radius, d0 - 1e-3), 0.0), 0.0)
+        dvec = np.asarray(p.D_walking if walking else (1.0, 1.0, 1.0))
+        par = np.concatenate([x0, ref.ravel(), obs.ravel(), r_req, dvec])
+
+        args = {"p": par, "lbx": self._lbx, "ubx": self._ubx, "lbg": self._lbg, "ubg": self._ubg}
+        if self._warm is None:
+            args["x0"] = np.concatenate([np.zeros(3 * M), ref[1:].ravel()])
+        else:
+            args.update(self._warm)
+        t0 = time.perf_counter()
+        sol = self._solver(**args)
+        elapsed = time.perf_counter() - t0
+        stats = self._solver.stats()
+        w = np.asarray(sol["x"]).ravel()
+        U = w[: 3 * M].reshape(M, 3)
+        X = np.vstack([x0, w[3 * M :].reshape(M, 3)])
+        success = bool(stats["success"])
+        if success:
+            lam_g = np.asarray(sol["lam_g"]).ravel()
+            lam_x = np.asarray(sol["lam_x"]).ravel()
+            nd = self._n_dyn
+            self._warm = {
+                "x0": np.concatenate([_shift(U), _shift(X[1:])]),
+                "lam_x0": np.concatenate([_shift(lam_x[:nd].reshape(M, 3)), _shift(lam_x[nd:].reshape(M, 3))]),
+                "lam_g0": np.concatenate([_shift(lam_g[:nd].reshape(M, 3)), _shift(lam_g[nd:].reshape(M, -1))]),
+            }
+        else:
+            self._warm = None
+        return RobotPlan(U, X, success, str(stats["return_status"]), int(stats["iter_count"]), elapsed)
+
+
+def _shift(a: np.ndarray) -> np.ndarray:
+    """Drop the first row, repeat the last (warm start from the previous solution)."""
+    return np.vstack([a[1:], a[-1:]]).ravel()
+
+
+def _finite(a: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    if a.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: contains NaN or infinite values")
+    return a
