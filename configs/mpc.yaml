@@ -27,11 +27,11 @@ human:                    # stage 1: human motion planner
   w_dtheta: 2.0
   w_l: 0.002
   n_obstacles: 16
-  obstacle_spacing: 0.1
+  obstacle_spacing: 0.06
   softmin_sharpness: 100.0  # 1/m
   max_schedule_tries: 5
   ipopt: {max_iter: 100, tol: 1.0e-06, acceptable_tol: 1.0e-04, acceptable_iter: 5,
-          mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps}
+          constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps}
 robot:                    # stage 2: robot tracking MPC
   M: 10
   T: 0.05
@@ -43,10 +43,10 @@ robot:                    # stage 2: robot tracking MPC
   vy_max: 0.3
   omega_max: 1.0
   n_obstacles: 16
-  obstacle_spacing: 0.1
+  obstacle_spacing: 0.0
   softmin_sharpness: 100.0
   ipopt: {max_iter: 50, tol: 1.0e-06, acceptable_tol: 1.0e-04, acceptable_iter: 5,
-          mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps}
+          constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps}
 identification:
   cutoff_hz: 1.0
   filter_order: 2

@@ -322,7 +322,9 @@ class GuideEnv(gym.Env):
     @property
     def episode_log(self) -> dict[str, np.ndarray]:
         """Ground-truth series of the episode so far, at the control rate (for plots and evaluation)."""
-        return {k: np.array(v) for k, v in self._log.items()}
+        log = {k: np.array(v) for k, v in self._log.items()}
+        log["path"] = self.path.points[:, :2]
+        return log
 
     # ------------------------------------------------------------ render
     def render(self):

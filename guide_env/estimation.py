@@ -37,15 +37,21 @@ speed of at least ``walking_speed``: a person seen moving is walking whatever th
 force says (e.g. still finishing a step after the force dropped). The speed does
 not feed back into the process model, because the walking model's own
 velocity alpha*F + beta could then keep the flag on below F_th.
+
+Implementation: the filter runs at the control rate inside the simulator, so
+predict and update are vectorised numpy over all 15 sigma points (about 0.1 ms
+per predict+update). filterpy's UnscentedKalmanFilter calls fx, the residuals
+and np.outer once per sigma point in Python (about 1 ms); it gives the same
+numbers to rounding, and filterpy still supplies the Julier weights.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
-from typing import Callable
 
 import numpy as np
-from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
+from filterpy.kalman import JulierSigmaPoints
 from scipy.stats import chi2
 
 STATE_DIM = 7
@@ -55,6 +61,11 @@ _THETA = 4  # index of the robot yaw in the state
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Wrap angles to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _wrap(a: float) -> float:
+    """wrap_angle for a float, without numpy's per-call overhead."""
+    return (a + math.pi) % math.tau - math.pi
 
 
 @dataclass
@@ -132,66 +143,46 @@ def ellipse_axes(cov: np.ndarray, prob: float = 0.95) -> tuple[np.ndarray, float
     return semi, float(np.arctan2(major[1], major[0]))
 
 
-# --- models --------------------------------------------------------------------------
+# --- models, vectorised over sigma points (rows) ---------------------------------------
 
-def _residual_x(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    d = np.subtract(a, b)
-    d[_THETA] = wrap_angle(d[_THETA])
+def _circular_mean(sigmas: np.ndarray, wm: np.ndarray, angle_idx: tuple[int, ...]) -> np.ndarray:
+    """Weighted mean of the rows of sigmas, circular in the columns angle_idx."""
+    m = wm @ sigmas
+    for i in angle_idx:
+        m[i] = math.atan2(wm @ np.sin(sigmas[:, i]), wm @ np.cos(sigmas[:, i]))
+    return m
+
+
+def _residuals(sigmas: np.ndarray, mean: np.ndarray, angle_idx: tuple[int, ...]) -> np.ndarray:
+    """Rows sigmas - mean, wrapped in the columns angle_idx."""
+    d = sigmas - mean
+    for i in angle_idx:
+        d[:, i] = wrap_angle(d[:, i])
     return d
 
 
-def _state_add(x: np.ndarray, dx: np.ndarray) -> np.ndarray:
-    s = np.add(x, dx)
-    s[_THETA] = wrap_angle(s[_THETA])
-    return s
+def _range_bearing(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    dx, dy = s[:, 0] - s[:, 2], s[:, 1] - s[:, 3]
+    return np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - s[:, _THETA])
 
 
-def _mean_fn(angle_idx: tuple[int, ...]) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """Weighted mean of sigma points, circular for the components in angle_idx."""
-    idx = list(angle_idx)
-
-    def mean(sigmas: np.ndarray, wm: np.ndarray) -> np.ndarray:
-        m = np.dot(wm, sigmas)
-        m[idx] = np.arctan2(np.dot(wm, np.sin(sigmas[:, idx])), np.dot(wm, np.cos(sigmas[:, idx])))
-        return m
-
-    return mean
+def _h_full(s: np.ndarray) -> np.ndarray:
+    z = np.empty((s.shape[0], 5))
+    z[:, 0], z[:, 1] = _range_bearing(s)
+    z[:, 2:5] = s[:, 2:5]
+    return z
 
 
-def _residual_fn(angle_idx: tuple[int, ...]) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    idx = list(angle_idx)
-
-    def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        d = np.subtract(a, b)
-        d[idx] = wrap_angle(d[idx])
-        return d
-
-    return residual
+def _h_human(s: np.ndarray) -> np.ndarray:
+    return np.column_stack(_range_bearing(s))
 
 
-def _range_bearing(x: np.ndarray) -> tuple[float, float]:
-    dx, dy = x[0] - x[2], x[1] - x[3]
-    return float(np.hypot(dx, dy)), float(wrap_angle(np.arctan2(dy, dx) - x[_THETA]))
+def _h_pose(s: np.ndarray) -> np.ndarray:
+    return s[:, 2:5].copy()
 
 
-def _h_full(x: np.ndarray) -> np.ndarray:
-    return np.array([*_range_bearing(x), x[2], x[3], x[_THETA]])
-
-
-def _h_human(x: np.ndarray) -> np.ndarray:
-    return np.array(_range_bearing(x))
-
-
-def _h_pose(x: np.ndarray) -> np.ndarray:
-    return np.array([x[2], x[3], x[_THETA]])
-
-
-# measurement layouts: model, mean and residual (circular in the angle components of z)
-_MEASUREMENTS = {
-    kind: (h, _mean_fn(angles), _residual_fn(angles))
-    for kind, h, angles in (("full", _h_full, (1, 4)), ("human", _h_human, (1,)),
-                            ("pose", _h_pose, (2,)))
-}
+# measurement layouts: model and the angle components of z
+_MEASUREMENTS = {"full": (_h_full, (1, 4)), "human": (_h_human, (1,)), "pose": (_h_pose, (2,))}
 
 
 class HumanRobotUKF:
@@ -201,10 +192,8 @@ class HumanRobotUKF:
                  P0: np.ndarray | None = None, walking: bool = False) -> None:
         """params None means the defaults; x0, P0, walking as in reset()."""
         self.params = params if params is not None else EstimatorParams()
-        points = JulierSigmaPoints(STATE_DIM, kappa=self.params.kappa, subtract=_residual_x)
-        self._ukf = UnscentedKalmanFilter(
-            dim_x=STATE_DIM, dim_z=5, dt=self.params.dt, hx=_h_full, fx=self._fx, points=points,
-            x_mean_fn=_mean_fn((_THETA,)), residual_x=_residual_x, state_add=_state_add)
+        points = JulierSigmaPoints(STATE_DIM, kappa=self.params.kappa)
+        self._wm, self._wc = points.Wm, points.Wc
         self.reset(x0, P0, walking)
 
     # --- lifecycle ------------------------------------------------------------------
@@ -222,7 +211,7 @@ class HumanRobotUKF:
             raise ValueError(f"x0 must be 5 or 7 finite numbers, got {x0!r}")
         x = np.zeros(STATE_DIM)
         x[: x0.size] = x0
-        x[_THETA] = wrap_angle(x[_THETA])
+        x[_THETA] = _wrap(float(x[_THETA]))
         P = self.default_P0() if P0 is None else np.asarray(P0, dtype=float)
         if P.shape != (STATE_DIM, STATE_DIM) or not np.all(np.isfinite(P)):
             raise ValueError(f"P0 must be a finite {STATE_DIM}x{STATE_DIM} matrix, got shape {P.shape}")
@@ -230,8 +219,8 @@ class HumanRobotUKF:
             np.linalg.cholesky(P)
         except np.linalg.LinAlgError:
             raise ValueError("P0 must be symmetric positive definite") from None
-        self._ukf.x = x
-        self._ukf.P = P.copy()
+        self._x = x
+        self._P = P.copy()
         self._q_force = bool(walking)
         self._force_filt: float | None = None
         self._force_sample = 0.0
@@ -245,34 +234,55 @@ class HumanRobotUKF:
 
     # --- filter ---------------------------------------------------------------------
 
-    def _fx(self, x: np.ndarray, dt: float, u: np.ndarray, force: float, walking: bool) -> np.ndarray:
+    def _sigma_points(self) -> np.ndarray:
+        """Julier points of (x, P) in filterpy's convention: x, x + U[k], x - U[k] with U'U =
+        (n + kappa) P and theta wrapped. Drawn here because JulierSigmaPoints.sigma_points
+        (scipy Cholesky, a Python loop calling the subtract per point) costs 3x as much."""
+        n = STATE_DIM
+        # numpy's lower factor L is the transpose of scipy's upper U, so U[k] = L[:, k]
+        L = np.linalg.cholesky((n + self.params.kappa) * self._P)
+        sigmas = np.empty((2 * n + 1, n))
+        sigmas[0] = self._x
+        sigmas[1 : n + 1] = self._x + L.T
+        sigmas[n + 1 :] = self._x - L.T
+        sigmas[1:, _THETA] = wrap_angle(sigmas[1:, _THETA])
+        return sigmas
+
+    def _fx(self, s: np.ndarray, dt: float, u: tuple[float, float, float], force: float,
+            walking: bool) -> np.ndarray:
+        """Process model applied to each row of the sigma points s."""
         p = self.params
-        c, s = np.cos(x[_THETA]), np.sin(x[_THETA])
-        xn = x.copy()
-        v = x[5:7]
+        theta = s[:, _THETA]
+        c, sn = np.cos(theta), np.sin(theta)
         if walking:
-            rope = np.array([x[2] - p.d_cf * c - x[0], x[3] - p.d_cf * s - x[1]])
-            dist = np.hypot(rope[0], rope[1])
-            e_f = rope / dist if dist > 1e-6 else np.array([c, s])
-            v_model = max(0.0, p.alpha * force + p.beta) * e_f
+            rope_x = s[:, 2] - p.d_cf * c - s[:, 0]
+            rope_y = s[:, 3] - p.d_cf * sn - s[:, 1]
+            dist = np.hypot(rope_x, rope_y)
+            taut = dist > 1e-6  # a rope of zero length has no direction: pull along the heading
+            speed = max(0.0, p.alpha * force + p.beta)
+            vm_x = speed * np.divide(rope_x, dist, out=c.copy(), where=taut)
+            vm_y = speed * np.divide(rope_y, dist, out=sn.copy(), where=taut)
             d = p.discount_walking
         else:
-            v_model = np.zeros(2)
+            vm_x = vm_y = 0.0
             d = (1.0, 1.0, 1.0)
-        a = np.exp(-dt / p.vel_tau)
-        xn[0:2] = x[0:2] + v * dt
-        xn[5:7] = v_model + a * (v - v_model)
-        xn[2] += d[0] * (c * u[0] - s * u[1]) * dt
-        xn[3] += d[1] * (s * u[0] + c * u[1]) * dt
-        xn[_THETA] = wrap_angle(x[_THETA] + d[2] * u[2] * dt)
+        a = math.exp(-dt / p.vel_tau)
+        xn = np.empty_like(s)
+        xn[:, 0:2] = s[:, 0:2] + s[:, 5:7] * dt
+        xn[:, 5] = vm_x + a * (s[:, 5] - vm_x)
+        xn[:, 6] = vm_y + a * (s[:, 6] - vm_y)
+        xn[:, 2] = s[:, 2] + d[0] * (c * u[0] - sn * u[1]) * dt
+        xn[:, 3] = s[:, 3] + d[1] * (sn * u[0] + c * u[1]) * dt
+        xn[:, _THETA] = wrap_angle(theta + d[2] * u[2] * dt)
         return xn
 
     def _process_noise(self, dt: float, walking: bool) -> np.ndarray:
+        """Diagonal of the per-step process noise covariance."""
         p = self.params
         sigma_v = p.sigma_v_walk if walking else p.sigma_v_stand
-        var_v = sigma_v**2 * (1.0 - np.exp(-2.0 * dt / p.vel_tau))
-        return np.diag([p.q_human_pos**2 * dt, p.q_human_pos**2 * dt, p.q_robot_pos**2 * dt,
-                        p.q_robot_pos**2 * dt, p.q_robot_yaw**2 * dt, var_v, var_v])
+        var_v = sigma_v**2 * (1.0 - math.exp(-2.0 * dt / p.vel_tau))
+        return np.array([p.q_human_pos**2 * dt, p.q_human_pos**2 * dt, p.q_robot_pos**2 * dt,
+                         p.q_robot_pos**2 * dt, p.q_robot_yaw**2 * dt, var_v, var_v])
 
     def _update_force_rule(self, force: float, dt: float) -> None:
         p = self.params
@@ -280,7 +290,7 @@ class HumanRobotUKF:
             self._force_filt = force
             self._force_sample = force
             return
-        k = 1.0 if p.force_tau == 0.0 else 1.0 - np.exp(-dt / p.force_tau)
+        k = 1.0 if p.force_tau == 0.0 else 1.0 - math.exp(-dt / p.force_tau)
         self._force_filt += k * (force - self._force_filt)
         self._since_step += dt
         if self._since_step >= p.step_T - 1e-9:
@@ -302,9 +312,13 @@ class HumanRobotUKF:
             raise ValueError(f"dt must be > 0, got {dt!r}")
         force = max(0.0, float(force_magnitude))  # a slack rope can read slightly negative
         self._update_force_rule(force, dt)
-        self._ukf.Q = self._process_noise(dt, self._q_force)
-        self._ukf.predict(dt=dt, u=u, force=force, walking=self._q_force)
-        self._symmetrize()
+        u0, u1, u2 = u.tolist()  # floats: cheaper than numpy scalars in the products below
+        sigmas = self._fx(self._sigma_points(), dt, (u0, u1, u2), force, self._q_force)
+        self._x = _circular_mean(sigmas, self._wm, (_THETA,))
+        res = _residuals(sigmas, self._x, (_THETA,))
+        P = (res.T * self._wc) @ res
+        P.flat[:: STATE_DIM + 1] += self._process_noise(dt, self._q_force)  # + Q (diagonal)
+        self._P = 0.5 * (P + P.T)
 
     def update(self, range_bearing: tuple[float, float] | None,
                pose: tuple[float, float, float] | None) -> None:
@@ -317,58 +331,68 @@ class HumanRobotUKF:
             rb = np.asarray(range_bearing, dtype=float).ravel()
             if rb.shape != (2,) or not np.all(np.isfinite(rb)) or rb[0] <= 0.0:
                 raise ValueError(f"range_bearing must be (l > 0, phi) finite, got {range_bearing!r}")
-            rb[1] = wrap_angle(rb[1])
+            rb[1] = _wrap(float(rb[1]))
             parts.append(rb)
             noise += [p.sigma_l**2, p.sigma_phi**2]
         if pose is not None:
             ps = np.asarray(pose, dtype=float).ravel()
             if ps.shape != (3,) or not np.all(np.isfinite(ps)):
                 raise ValueError(f"pose must be 3 finite numbers (xd, yd, theta), got {pose!r}")
-            ps[2] = wrap_angle(ps[2])
+            ps[2] = _wrap(float(ps[2]))
             parts.append(ps)
             noise += [p.sigma_pos**2, p.sigma_pos**2, p.sigma_yaw**2]
         if not parts:
             return
-        ukf = self._ukf
         kind = "full" if len(parts) == 2 else ("human" if range_bearing is not None else "pose")
-        hx, ukf.z_mean, ukf.residual_z = _MEASUREMENTS[kind]
-        # redraw: filterpy reuses the sigma points of the last predict, stale after an update
-        ukf.sigmas_f = ukf.points_fn.sigma_points(ukf.x, ukf.P)
-        ukf.update(np.concatenate(parts), R=np.diag(noise), hx=hx)
-        self._symmetrize()
-
-    def _symmetrize(self) -> None:
-        self._ukf.P = 0.5 * (self._ukf.P + self._ukf.P.T)
+        hx, z_angles = _MEASUREMENTS[kind]
+        z = np.concatenate(parts)
+        sigmas = self._sigma_points()  # of the current (x, P); sigma 0 is x itself
+        sigmas_z = hx(sigmas)
+        zp = _circular_mean(sigmas_z, self._wm, z_angles)
+        dz = _residuals(sigmas_z, zp, z_angles)
+        dx = _residuals(sigmas, self._x, (_THETA,))
+        S = (dz.T * self._wc) @ dz
+        S.flat[:: z.size + 1] += noise  # + R (diagonal)
+        Pxz = (dx.T * self._wc) @ dz
+        K = np.linalg.solve(S, Pxz.T).T  # K S = Pxz, S symmetric
+        y = z - zp
+        for i in z_angles:
+            y[i] = _wrap(float(y[i]))
+        x = self._x + K @ y
+        x[_THETA] = _wrap(float(x[_THETA]))
+        self._x = x
+        P = self._P - K @ (S @ K.T)
+        self._P = 0.5 * (P + P.T)
 
     # --- outputs --------------------------------------------------------------------
 
     @property
     def x(self) -> np.ndarray:
         """State (xh, yh, xd, yd, theta, vhx, vhy), a copy."""
-        return self._ukf.x.copy()
+        return self._x.copy()
 
     @property
     def P(self) -> np.ndarray:
         """State covariance (7x7), a copy."""
-        return self._ukf.P.copy()
+        return self._P.copy()
 
     @property
     def human_position(self) -> np.ndarray:
-        return self._ukf.x[0:2].copy()
+        return self._x[0:2].copy()
 
     @property
     def human_velocity(self) -> np.ndarray:
-        return self._ukf.x[5:7].copy()
+        return self._x[5:7].copy()
 
     @property
     def robot_pose(self) -> np.ndarray:
         """(xd, yd, theta)."""
-        return self._ukf.x[2:5].copy()
+        return self._x[2:5].copy()
 
     @property
     def position_cov_human(self) -> np.ndarray:
         """2x2 covariance of the human position (for ellipse_axes)."""
-        return self._ukf.P[0:2, 0:2].copy()
+        return self._P[0:2, 0:2].copy()
 
     @property
     def walking_by_force(self) -> bool:
@@ -378,4 +402,4 @@ class HumanRobotUKF:
     @property
     def walking(self) -> bool:
         """Estimated walking: force rule or estimated speed >= walking_speed."""
-        return self._q_force or bool(np.hypot(*self._ukf.x[5:7]) >= self.params.walking_speed)
+        return self._q_force or math.hypot(self._x[5], self._x[6]) >= self.params.walking_speed

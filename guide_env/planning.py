@@ -4,9 +4,12 @@ A node is the human pose (x, y, theta_h); a transition is one human step of ``st
 whose heading turns by a multiple of ``heading_increment``, at most ``max_dtheta``. The step
 cost is the paper's norm of the (x, y, theta) difference, the heading weighted by
 ``theta_weight`` (m/rad). The heuristic is position-only: the Euclidean distance to the goal
-region (the paper's), or by default a geodesic lower bound (a 16-neighbour Dijkstra over the
-human-walkable cells, divided by its worst-case overestimate of 3 %), which keeps a maze-like
-map from flooding the search; both ignore the heading.
+region (the paper's), or by default a geodesic lower bound (a Dijkstra over the cells with the
+human's clearance, divided by its worst-case overestimate of 3 %), which keeps a maze-like map
+from flooding the search; both ignore the heading. ``heuristic_weight`` > 1 inflates it
+(weighted A*): the path costs at most that factor more than the optimum, and the search,
+which otherwise expands every small heading wiggle that the turn cost makes nearly as cheap,
+is one to two orders of magnitude faster (1.2 costs ~1 % of length on the built-in routes).
 
 A transition is accepted only if the robot can follow it. The paper assumes the human walks in
 the force direction, so the rope lies along the step heading: the fixed point is
@@ -38,7 +41,7 @@ from scipy.sparse import csgraph
 
 from guide_env.maps import OccupancyGrid
 
-_GEODESIC_OVERESTIMATE = 1.03  # 16-neighbour grid paths exceed straight lines by at most 2.7 %
+_GEODESIC_OVERESTIMATE = 1.03  # grid paths with >= 16 neighbours exceed straight lines by < 2.7 %
 
 
 class PlanningError(ValueError):
@@ -52,8 +55,12 @@ class PlannerParams:
     step_length: float = 0.25  # Delta L, one human step
     heading_increment: float = math.radians(7.5)  # Delta theta quantum, divides 2 pi
     max_dtheta: float = math.radians(30.0)  # largest heading change per step
+    # Largest heading change of the first step: a standing person turns on the spot toward
+    # the pull (pi: any). Replanning while walking may pass max_dtheta.
+    start_turn: float = math.pi
     theta_weight: float = 1.0  # m/rad; 1 is the paper's plain norm of (x, y, theta)
     heuristic: str = "geodesic"  # or "euclidean", the paper's
+    heuristic_weight: float = 1.2  # weighted A*: cost <= this x optimal; 1 is plain A*
     human_radius: float = 0.3  # r_h
     safety_margin: float = 0.1  # d_s
     robot_check: bool = True  # False plans for the human alone
@@ -71,7 +78,7 @@ class PlannerParams:
     max_expansions: int = 300_000
 
     def __post_init__(self) -> None:
-        positive = ("step_length", "heading_increment", "max_dtheta", "human_radius", "d_cf",
+        positive = ("step_length", "heading_increment", "max_dtheta", "start_turn", "human_radius", "d_cf",
                     "robot_circle_radius", "position_bin", "resample_spacing")
         for name in positive:
             if not getattr(self, name) > 0:
@@ -84,6 +91,8 @@ class PlannerParams:
             raise ValueError(f"PlannerParams.heading_increment must divide 2 pi, got {self.heading_increment}")
         if self.max_dtheta < self.heading_increment - 1e-12:
             raise ValueError("PlannerParams.max_dtheta must be >= heading_increment")
+        if not self.heuristic_weight >= 1.0:
+            raise ValueError(f"PlannerParams.heuristic_weight must be >= 1, got {self.heuristic_weight}")
         if self.heuristic not in ("geodesic", "euclidean"):
             raise ValueError(f"PlannerParams.heuristic must be 'geodesic' or 'euclidean', got {self.heuristic!r}")
         if not self.rope_lengths or min(self.rope_lengths) <= 0:
@@ -186,7 +195,11 @@ class _Lattice:
         self.n_head = int(round(2 * math.pi / p.heading_increment))
         kmax = int(math.floor(p.max_dtheta / p.heading_increment + 1e-9))
         self.turns = np.arange(-kmax, kmax + 1)
-        self.step_cost = np.hypot(p.step_length, p.theta_weight * p.heading_increment * self.turns).tolist()
+        # The first step may turn further (start_turn): every heading change gets a cost.
+        dk = (np.arange(self.n_head) + self.n_head // 2) % self.n_head - self.n_head // 2
+        self.step_cost = np.hypot(p.step_length, p.theta_weight * p.heading_increment * dk).tolist()
+        kstart = int(math.floor(min(p.start_turn, math.pi) / p.heading_increment + 1e-9))
+        self.start_turns = np.unique(np.arange(-kstart, kstart + 1) % self.n_head)
         if p.robot_check:
             cfg = sorted((abs(y), i, l, y) for i, l in enumerate(p.rope_lengths) for y in p.robot_yaw_offsets)
             self.cfg_l = np.array([c[2] for c in cfg])
@@ -194,33 +207,35 @@ class _Lattice:
         else:
             self.cfg_l, self.cfg_yaw = np.zeros(1), np.zeros(1)
         self._build_static()
-        # Human-walkable cells for the fast failure and the geodesic heuristic; a little slack
-        # below the clearance because lattice steps may cross cells slightly below it.
-        self.walkable = self.field >= p.human_clearance - 0.5 * p.step_length
+        # Cells a human sample may occupy; consecutive samples (half a step apart) are at most
+        # `jump` cells apart, which the distance graph's neighbourhood covers.
+        self.walkable = self.field >= p.human_clearance
+        self.jump = int(math.ceil(0.5 * p.step_length / self.res))
         self._geodesic: dict[tuple[int, int], np.ndarray] = {}
 
     def _build_static(self) -> None:
+        """Sample offsets from the parent, by child heading: (K, S, 2) in cells.
+
+        Per heading: the step's midpoint and end, both circles of every configuration, and the
+        rope along the heading out to the longest rope length (one ray serves every length).
+        """
         p, res = self.p, self.res
         ang = np.arange(self.n_head) * p.heading_increment  # relative to the start heading
-        kc = (np.arange(self.n_head)[:, None] + self.turns[None, :]) % self.n_head  # (K, m)
-        ec = np.stack([np.cos(ang[kc]), np.sin(ang[kc])], axis=-1)[:, :, None, None, :]  # (K, m, 1, 1, 2)
+        ec = np.stack([np.cos(ang), np.sin(ang)], axis=-1)[:, None, :]  # (K, 1, 2)
         child = p.step_length * ec
-        parts = [np.array([0.5, 1.0])[:, None] * child]  # the step's midpoint and end
-        thr = [np.full(2, p.human_clearance)]
+        parts = [np.array([0.5, 1.0])[:, None] * child]
+        self.n_circles = self.n_rope = 0
         if p.robot_check:
-            l = self.cfg_l[:, None, None]  # (C, 1, 1)
-            yaw = ang[kc][:, :, None, None] + self.cfg_yaw[:, None]  # (K, m, C, 1)
-            axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)  # (K, m, C, 1, 2)
-            centre = child + l * ec + p.d_cf * axis
+            yaw = ang[:, None] + self.cfg_yaw  # (K, C)
+            axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)  # (K, C, 2)
+            centre = child + self.cfg_l[:, None] * ec + p.d_cf * axis
+            arm = p.robot_circle_offset * axis
+            parts.append(np.concatenate([centre + arm, centre - arm], axis=1))  # (K, 2C, 2)
             spacing = max(0.5 * res, p.rope_margin)
-            t = np.linspace(0.0, 1.0, int(math.ceil(self.cfg_l.max() / spacing)) + 1)[None, :, None]
-            parts += [centre + np.array([1.0, -1.0])[:, None] * p.robot_circle_offset * axis,
-                      child + t * l * ec]
-            thr += [np.full(2, p.robot_clearance), np.full(t.shape[1], max(p.rope_margin, 1e-9))]
-        shape = (self.n_head, len(self.turns), len(self.cfg_l))
-        self.static_local = np.concatenate([np.broadcast_to(q, shape + q.shape[-2:]) for q in parts],
-                                           axis=-2) / res
-        self.thr = np.concatenate(thr)
+            self.rope_d = np.arange(0.0, self.cfg_l.max() + spacing, spacing)
+            parts.append(child + self.rope_d[:, None] * ec)
+            self.n_circles, self.n_rope = 2 * len(self.cfg_l), len(self.rope_d)
+        self.static_local = np.concatenate(parts, axis=1) / res
 
     def lookup(self, pts: np.ndarray) -> np.ndarray:
         """Clearance at points in padded-grid cell units (always >= 0 here, so truncation floors)."""
@@ -231,33 +246,48 @@ class _Lattice:
         return (np.asarray(xy, float) - np.asarray(self.grid.origin)) / self.res + self.pad
 
     def geodesic(self, goal: np.ndarray) -> np.ndarray:
-        """Grid distance (m) from every walkable cell to the goal's cell; inf where cut off."""
+        """Grid distance (m) from every walkable cell to the goal region; inf where cut off.
+
+        Sources are the walkable cells whose centres lie within the goal tolerance, so the
+        distance is finite exactly where a chain of lattice samples can reach the goal region:
+        the fast failure and the heuristic in one Dijkstra, cached per goal cell for replanning.
+        """
         gx, gy = (int(v) for v in self.to_cell(goal))
-        key = (gx, gy)
-        if key not in self._geodesic:
+        if (gx, gy) not in self._geodesic:
             if len(self._geodesic) > 8:
                 self._geodesic.clear()
-            self._geodesic[key] = _grid_distance(self.walkable, (gy, gx), self.res)
-        return self._geodesic[key]
+            r = int(math.ceil(self.p.tolerance / self.res))
+            iy, ix = np.mgrid[gy - r:gy + r + 1, gx - r:gx + r + 1]
+            centre = (np.stack([ix, iy], axis=-1) + 0.5 - self.to_cell(goal)) * self.res
+            near = (np.hypot(centre[..., 0], centre[..., 1]) <= self.p.tolerance) & self.walkable[iy, ix]
+            sources = (iy * self.fw + ix)[near]
+            self._geodesic[(gx, gy)] = _grid_distance(self.walkable, sources, self.res, self.jump)
+        return self._geodesic[(gx, gy)]
 
 
-def _grid_distance(mask: np.ndarray, source: tuple[int, int], res: float) -> np.ndarray:
-    """16-neighbour Dijkstra distance (m) over the True cells of mask from one cell."""
+def _grid_distance(mask: np.ndarray, sources: np.ndarray, res: float, reach: int) -> np.ndarray:
+    """Dijkstra distance (m) over the True cells of mask from the nearest source cell.
+
+    Neighbours are all cells up to ``reach`` cells away in x and y, so a chain of lattice
+    samples (which may skip a cell) is always a path of this graph.
+    """
     h, w = mask.shape
     ids = np.full(mask.shape, -1, dtype=np.int64)
     cells = np.flatnonzero(mask)
     ids.ravel()[cells] = np.arange(len(cells))
     rows, cols, costs = [], [], []
-    steps = [(0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1)]
-    for dy, dx in steps:  # each undirected edge once; the graph is symmetric
-        a = ids[max(0, -dy):h - max(0, dy), max(0, -dx):w - max(0, dx)]
-        b = ids[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)]
-        both = (a >= 0) & (b >= 0)
-        rows.append(a[both]), cols.append(b[both])
-        costs.append(np.full(both.sum(), res * math.hypot(dx, dy)))
+    for dy in range(reach + 1):  # each undirected edge once; the graph is symmetric
+        for dx in range(-reach, reach + 1):
+            if dy == 0 and dx <= 0:
+                continue
+            a = ids[0:h - dy, max(0, -dx):w - max(0, dx)]
+            b = ids[dy:h, max(0, dx):w - max(0, -dx)]
+            both = (a >= 0) & (b >= 0)
+            rows.append(a[both]), cols.append(b[both])
+            costs.append(np.full(both.sum(), res * math.hypot(dx, dy)))
     graph = sparse.coo_matrix((np.concatenate(costs), (np.concatenate(rows), np.concatenate(cols))),
                               shape=(len(cells), len(cells))).tocsr()
-    dist = csgraph.dijkstra(graph, directed=False, indices=int(ids[source]))
+    dist = csgraph.dijkstra(graph, directed=False, indices=ids.ravel()[sources], min_only=True)
     out = np.full(mask.shape, np.inf)
     out.ravel()[cells] = dist
     return out
@@ -311,35 +341,45 @@ def plan_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray
 replan = plan_reference_path
 
 
-def _successors(lat: _Lattice, off: np.ndarray, robot_off: np.ndarray, robot_yaw: np.ndarray,
-                steps: np.ndarray, u: np.ndarray, k: int, parent_cfg: int | None) -> list[tuple[int, int]]:
-    """(turn index, robot configuration) of each feasible step from a node at cell u, heading k.
+def _static_ok(lat: _Lattice, off: np.ndarray, u: np.ndarray, kcs: np.ndarray) -> np.ndarray:
+    """ok[i, c]: the step to heading kcs[i] with configuration c keeps every static clearance."""
+    p = lat.p
+    vals = lat.lookup(u + off[kcs])  # (m, S)
+    human = (vals[:, :2] >= p.human_clearance).all(axis=1)
+    if not p.robot_check:
+        return human[:, None]
+    nc = lat.n_circles // 2
+    circ = vals[:, 2:2 + 2 * nc] >= p.robot_clearance
+    bad = vals[:, 2 + 2 * nc:] < max(p.rope_margin, 1e-9)
+    # The rope is clear out to the first bad sample along the heading.
+    free = np.where(bad.any(axis=1), lat.rope_d[np.argmax(bad, axis=1)], np.inf)
+    return human[:, None] & circ[:, :nc] & circ[:, nc:] & (lat.cfg_l[None, :] < free[:, None])
 
-    Cheapest tests first: the preferred configuration for every turn, the others only for the
-    turns it fails; the motion test for the first statically feasible configuration of each
-    turn, then once more for every remaining one where that failed. ``parent_cfg`` None: the
-    start, which has no previous robot pose.
+
+def _successors(lat: _Lattice, off: np.ndarray, robot_off: np.ndarray, robot_yaw: np.ndarray,
+                steps: np.ndarray, u: np.ndarray, k: int, kcs: np.ndarray,
+                parent_cfg: int | None) -> list[tuple[int, int]]:
+    """(child heading, robot configuration) of each feasible step from cell u, heading k.
+
+    ``kcs`` are the candidate child headings. The motion test runs for the first statically
+    feasible configuration of each heading, then once more for every remaining one where that
+    failed. ``parent_cfg`` None: the start, which has no previous robot pose.
     """
-    ok = np.zeros(off.shape[1:3], dtype=bool)  # (m, C)
-    ok[:, 0] = (lat.lookup(u + off[k, :, 0]) >= lat.thr).all(axis=-1)
-    retry = np.flatnonzero(~ok[:, 0])
-    if len(retry) and ok.shape[1] > 1:
-        ok[retry, 1:] = (lat.lookup(u + off[k][retry, 1:]) >= lat.thr).all(axis=-1)
+    ok = _static_ok(lat, off, u, kcs)
     if parent_cfg is None or not lat.p.robot_check:
-        return [(int(d), int(np.argmax(ok[d]))) for d in np.flatnonzero(ok.any(axis=1))]
-    n_head, res = lat.n_head, lat.res
+        return [(int(kcs[d]), int(np.argmax(ok[d]))) for d in np.flatnonzero(ok.any(axis=1))]
     c0 = u + robot_off[k, parent_cfg]
     yaw0 = robot_yaw[k, parent_cfg]
+    arm = lat.p.robot_circle_offset / lat.res
     chosen: dict[int, int] = {}
     for first in (True, False):
         live = np.flatnonzero(ok.any(axis=1))
         if not len(live):
             break
-        cand = (np.column_stack([live, np.argmax(ok[live], axis=1)]) if first else np.argwhere(ok))
-        kc = (k + lat.turns[cand[:, 0]]) % n_head
+        cand = np.column_stack([live, np.argmax(ok[live], axis=1)]) if first else np.argwhere(ok)
+        kc = kcs[cand[:, 0]]
         c1 = u + steps[kc] + robot_off[kc, cand[:, 1]]
         dyaw = (robot_yaw[kc, cand[:, 1]] - yaw0 + np.pi) % (2 * np.pi) - np.pi
-        arm = lat.p.robot_circle_offset / res
         n = int(math.ceil(float(np.max(np.hypot(*(c1 - c0).T) + arm * np.abs(dyaw)))))
         t = (np.arange(1, n + 1) / (n + 1))[None, :]
         yaw = yaw0 + t * dyaw[:, None]
@@ -352,7 +392,7 @@ def _successors(lat: _Lattice, off: np.ndarray, robot_off: np.ndarray, robot_yaw
                 chosen[d] = c
         ok[cand[:, 0], cand[:, 1]] = False
         ok[list(chosen)] = False
-    return sorted(chosen.items())
+    return [(int(kcs[d]), c) for d, c in sorted(chosen.items())]
 
 
 def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray, dist: np.ndarray | None) -> np.ndarray:
@@ -369,30 +409,30 @@ def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray, dist: np.ndarray 
     robot_yaw = heading[:, None] + lat.cfg_yaw[None, :]  # (K, C)
     robot_off = (lat.cfg_l[None, :, None] * e[:, None, :]
                  + p.d_cf * np.stack([np.cos(robot_yaw), np.sin(robot_yaw)], axis=-1)) / res
-    gx, gy = float(goal[0]), float(goal[1])
+    gx, gy, w = float(goal[0]), float(goal[1]), p.heuristic_weight
     ox, oy = grid.origin[0] - lat.pad * res, grid.origin[1] - lat.pad * res  # padded-grid origin
     if dist is not None:
-        hflat = np.maximum(dist / _GEODESIC_OVERESTIMATE - tol - res, 0.0).ravel().tolist()
+        hflat = (w * np.maximum(dist / _GEODESIC_OVERESTIMATE - res, 0.0)).ravel().tolist()
         fw = lat.fw
 
         def h(x: float, y: float) -> float:
             return hflat[int((y - oy) / res) * fw + int((x - ox) / res)]
     else:
         def h(x: float, y: float) -> float:
-            return max(0.0, math.hypot(gx - x, gy - y) - tol)
+            return w * max(0.0, math.hypot(gx - x, gy - y) - tol)
 
     pb = p.position_bin
     nby, nbx = (int(math.ceil(n * res / pb)) + 1 for n in lat.field.shape)
     best_g = np.full((nby, nbx, lat.n_head), np.inf)
     closed = np.zeros((nby, nbx, lat.n_head), dtype=bool)
     cos_t, sin_t = e[:, 0].tolist(), e[:, 1].tolist()
-    turns = lat.turns.tolist()
+    n_head = lat.n_head
     # Node storage: position, heading index, robot configuration, parent, cost so far.
     xs, ys, ks, cfgs, parents, gs = [float(start[0])], [float(start[1])], [0], [0], [-1], [0.0]
-    heap = [(h(xs[0], ys[0]), 0)]
+    heap = [(h(xs[0], ys[0]), 0.0, 0)]  # (f, -g, node): ties go deepest first
     expansions = 0
     while heap:
-        _, i = heapq.heappop(heap)
+        _, _, i = heapq.heappop(heap)
         x, y, k = xs[i], ys[i], ks[i]
         bx, by = int((x - ox) / pb), int((y - oy) / pb)
         if closed[by, bx, k]:
@@ -409,16 +449,16 @@ def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray, dist: np.ndarray 
             break
         u = np.array([(x - ox) / res, (y - oy) / res])
         g = gs[i]
-        for di, cfg in _successors(lat, off, robot_off, robot_yaw, steps, u, k, cfgs[i] if i else None):
-            kc = (k + turns[di]) % lat.n_head
+        kcs = (k + lat.turns) % n_head if i else lat.start_turns
+        for kc, cfg in _successors(lat, off, robot_off, robot_yaw, steps, u, k, kcs, cfgs[i] if i else None):
             nx, ny = x + L * cos_t[kc], y + L * sin_t[kc]
             cbx, cby = int((nx - ox) / pb), int((ny - oy) / pb)
-            ng = g + lat.step_cost[di]
+            ng = g + lat.step_cost[(kc - k) % n_head]
             if closed[cby, cbx, kc] or ng >= best_g[cby, cbx, kc]:
                 continue
             best_g[cby, cbx, kc] = ng
             xs.append(nx), ys.append(ny), ks.append(kc), cfgs.append(cfg), parents.append(i), gs.append(ng)
-            heapq.heappush(heap, (ng + h(nx, ny), len(xs) - 1))
+            heapq.heappush(heap, (ng + h(nx, ny), -ng, len(xs) - 1))
     why = (f"search stopped after {p.max_expansions} expansions (raise PlannerParams.max_expansions)"
            if heap else "every walkable route has a bend too tight for the robot and rope to follow")
     raise PlanningError(f"no reference path from ({start[0]:.2f}, {start[1]:.2f}) to ({gx:.2f}, {gy:.2f}): {why}")

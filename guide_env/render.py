@@ -87,3 +87,29 @@ def save_figure(fig, out: str | Path) -> None:
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     atomic_write(out, lambda f: f.write(buf.getvalue()))
+
+
+def plot_forces(series: dict[str, np.ndarray], out: str | Path, title: str = "", d_cf: float = 0.35) -> None:
+    """Force magnitude and direction over time, actual against planned where a plan exists (paper, Fig. 7c)."""
+    t, robot, human = series["t"], series["robot"], series["human"]
+    fx = robot[:, 0] - d_cf * np.cos(robot[:, 2])
+    fy = robot[:, 1] - d_cf * np.sin(robot[:, 2])
+    direction = np.unwrap(np.arctan2(fy - human[:, 1], fx - human[:, 0]))
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    a1.plot(t, series["force"], color="tab:red", lw=1.2, label="actual")
+    if "planned_t" in series:
+        a1.plot(series["planned_t"], series["planned_force"], color="k", lw=1.0, ls="--", label="planned")
+        if "planned_direction" in series:
+            pd = np.unwrap(series["planned_direction"])
+            a2.plot(series["planned_t"], np.degrees(pd - direction[0]), color="k", lw=1.0, ls="--", label="planned")
+    a1.set_ylabel("force (N)")
+    a1.legend(loc="upper right", fontsize=8)
+    a2.plot(t, np.degrees(direction - direction[0]), color="tab:red", lw=1.2, label="actual")
+    a2.set_ylabel("direction (deg, from start)")
+    a3.step(t, series["q"], where="post", color="tab:orange", label="walking")
+    a3.plot(t, series["string"], color="tab:blue", label="string length s (m)")
+    a3.set_ylabel("state / s")
+    a3.set_xlabel("time (s)")
+    a3.legend(loc="upper right", fontsize=8)
+    a1.set_title(title)
+    save_figure(fig, out)

@@ -5,7 +5,9 @@ are the current (measured) values and fixed; the decision variables are
 F_k = F_k e(phi_k), l_k, theta_k for k = 1..N. The robot is where the rope
 puts it, x^d_k = x^h_k + l_k e_Fk + d_cf e_theta_k, and the human walks
 x^h_{k+1} = x^h_k + q_k max(0, alpha F_k + beta) e_Fk T. With N+1 values the
-paper's cost sums (differences k -> k+1, k = 0..N-1) use every variable.
+paper's cost sums (differences k -> k+1, k = 0..N-1) use every variable. (The
+paper writes x^d_{k+1} = f_d(x^h_{k+1}, F_k, l_k, theta_k); we pair each robot
+position with the rope state of the same instant, so x^d_0 is the measured one.)
 
 Force as magnitude and angle, not a 2-D vector: the magnitude bounds become box
 bounds (no non-convex |F| >= F_min, no direction singularity at F = 0), the
@@ -28,16 +30,21 @@ chosen from a small family, lowest cost among the feasible:
   - when both are infeasible, "stop" schedules: stand from the earliest step
     the rule allows, restart after 3 or 6 steps or not within the horizon.
 Stops are planned only where walking cannot be made feasible (each standing /
-walking change costs comfort); once walking is feasible again the "as soon as
-possible" schedule wins on cost and the human restarts.
+walking change costs comfort). While a stop is planned, "walk as soon as
+possible" is re-tried every call and taken when feasible and cheaper, so the
+human restarts as early as the geometry allows.
 A planned stop-and-restart (human stands, robot repositions, then walks on) is
 therefore one schedule of the family. At most max_schedule_tries NLPs per call.
 
 Obstacles: a fixed number of map points (parameters; padded far away), kept
 d_s + r_h + r_obs from the human, d_s + r_d + r_obs from both robot circles
 and rope_clearance + r_obs from the rope segment x^f-x^h (exact point-segment
-distance). A point the current configuration already violates is relaxed to
-its current distance (no closer, no instant recovery demanded).
+distance). Per circle and step the clearances enter as one smooth-min
+constraint over the points (see robot_mpc.softmin: conservative, 3x faster
+than one row per point). A point the current configuration violates is relaxed to
+its current distance (no closer, no instant recovery demanded); so is the
+human's committed step to k = 1, unless it truly collides (within r_h + r_obs),
+which fails the plan.
 """
 
 from __future__ import annotations
@@ -49,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 from .params import HumanPlannerParams
-from .robot_mpc import _finite, body_circles, ipopt_options, point_segment_distance, select_obstacles, softmin
+from .robot_mpc import body_circles, finite_array, inflate, ipopt_options, point_segment_distance, select_obstacles, softmin
 
 _NV = 6  # variables per step: F, phi, l, theta, x^h (2)
 
@@ -72,6 +79,7 @@ class HumanPlan:
     """Plan over k = 0..N (index 0: now). Forces act on the human, towards the robot."""
 
     F: np.ndarray  # (N+1, 2) force vectors; F[0] the measured one
+    e_F: np.ndarray  # (N+1, 2) force (= rope) directions, defined also where F = 0
     l: np.ndarray  # (N+1,) distance human -> fixed point x^f
     theta: np.ndarray  # (N+1,) robot yaw (continuous from theta0)
     xh: np.ndarray  # (N+1, 2) human positions (exact roll-out of F and q)
@@ -83,6 +91,18 @@ class HumanPlan:
     solve_time_s: float  # wall time of the whole plan() call
     cost: float = float("nan")
     schedules_tried: int = 0
+    horizon_s: float = 3.0  # N * T
+    obstacles: np.ndarray | None = None  # (n_obstacles, 2) the map points planned against
+    clearance: np.ndarray | None = None  # (3, n_obstacles) their clearances: human, robot circles, rope
+
+
+    def robot_reference(self, t0: float, M: int, T: float) -> np.ndarray:
+        """Stage-2 reference (M+1, 3): robot (x, y, yaw) at t0 + kT after the plan's start,
+        linearly interpolated, held at the horizon's end."""
+        t_plan = np.arange(len(self.xd)) * (self.horizon_s / (len(self.xd) - 1))
+        t = np.clip(t0 + T * np.arange(M + 1), 0.0, t_plan[-1])
+        return np.column_stack([np.interp(t, t_plan, self.xd[:, 0]), np.interp(t, t_plan, self.xd[:, 1]),
+                                np.interp(t, t_plan, self.theta)])
 
 
 @dataclass
@@ -100,9 +120,9 @@ class HumanMotionPlanner:
     def __init__(self, params: HumanPlannerParams | None = None) -> None:
         self.params = p = params or HumanPlannerParams()
         N, n, g = p.N, p.n_obstacles, p.geometry
-        self._r_h = g.d_s + g.r_h + g.r_obs
-        self._r_d = g.d_s + g.r_d + g.r_obs
-        self._r_rope = g.rope_clearance + g.r_obs
+        self._r_h = inflate(g.d_s + g.r_h + g.r_obs, p.obstacle_spacing)
+        self._r_d = inflate(g.d_s + g.r_d + g.r_obs, p.obstacle_spacing)
+        self._r_rope = inflate(g.rope_clearance + g.r_obs, p.obstacle_spacing)
 
         W = ca.SX.sym("w", _NV, N)
         Fm, phi, ell, th, XH = W[0, :], W[1, :], W[2, :], W[3, :], W[4:6, :]
@@ -168,7 +188,6 @@ class HumanMotionPlanner:
         self._solver = ca.nlpsol(
             "human_planner", "ipopt", {"x": ca.vec(W), "f": cost, "g": gexpr, "p": par}, ipopt_options(p.ipopt)
         )
-        self._cost_fn = ca.Function("cost", [ca.vec(W), par], [cost])
         self._prev: dict[str, np.ndarray] | None = None
 
     def reset(self) -> None:
@@ -246,13 +265,13 @@ class HumanMotionPlanner:
         t_start = time.perf_counter()
         p = self.params
         N = p.N
-        xh0 = _finite(xh0, (2,), "xh0")
-        xd0 = _finite(xd0, (2,), "xd0")
-        theta0 = float(_finite(theta0, (), "theta0"))
-        F0 = float(_finite(F0, (), "F0"))
-        ref = _finite(ref_path, (N + 1, 2), "ref_path")
-        target = ref[-1] if target is None else _finite(target, (2,), "target")
-        alpha, beta = float(_finite(alpha, (), "alpha")), float(_finite(beta, (), "beta"))
+        xh0 = finite_array(xh0, (2,), "xh0")
+        xd0 = finite_array(xd0, (2,), "xd0")
+        theta0 = float(finite_array(theta0, (), "theta0"))
+        F0 = float(finite_array(F0, (), "F0"))
+        ref = finite_array(ref_path, (N + 1, 2), "ref_path")
+        target = ref[-1] if target is None else finite_array(target, (2,), "target")
+        alpha, beta = float(finite_array(alpha, (), "alpha")), float(finite_array(beta, (), "beta"))
         if F0 < 0:
             raise ValueError(f"F0: tension must be >= 0, got {F0}")
         if q0 not in (0, 1):
@@ -272,13 +291,13 @@ class HumanMotionPlanner:
         s0 = np.array([F0, phi0, l0, th0])
 
         guess = self._guess(s0)
-        obs, r_req = self._obstacles(obstacles, xh0, s0, guess, ref)
-        base = {"xh0": xh0, "s0": s0, "ab": np.array([alpha, beta]), "ref": ref[:N], "target": target, "obs": obs, "r_req": r_req}
-
-        # the step to k=1 is committed: F_0 and q_0 are fixed
+        # the step to k=1 is committed (F_0, q_0 fixed): fail only on a true collision,
+        # a cut into the safety margin is relaxed like the current state's
         xh1 = xh0 + q0 * walking_speed(F0, alpha, beta) * np.array([np.cos(phi0), np.sin(phi0)]) * p.T
-        if np.any(np.linalg.norm(obs - xh1, axis=1) < r_req[0] - 1e-9):
+        obs, r_req, mask = self._obstacles(obstacles, xh0, xh1, s0, guess, ref)
+        if np.any(mask & (np.linalg.norm(obs - xh1, axis=1) < g.r_h + g.r_obs)):
             return self._fail(t_start, guess, s0, xh0, q0, "committed first step collides", 0, 0)
+        base = {"xh0": xh0, "s0": s0, "ab": np.array([alpha, beta]), "ref": ref[:N], "target": target, "obs": obs, "r_req": r_req}
 
         asap = self._asap(q0, F0)
         tried: list[tuple[int, ...]] = []
@@ -310,7 +329,9 @@ class HumanMotionPlanner:
         if not results:
             return self._fail(t_start, guess, s0, xh0, q0, "no feasible schedule", iterations, len(tried))
         best = min(results, key=lambda r: r["cost"])
-        return self._finish(best, s0, xh0, theta0, th0, alpha, beta, t_start, iterations, len(tried))
+        plan = self._finish(best, s0, xh0, theta0, th0, alpha, beta, t_start, iterations, len(tried))
+        plan.obstacles, plan.clearance = obs, r_req
+        return plan
 
     def _asap(self, q0: int, F0: float) -> np.ndarray:
         """Walk from the first step the rule allows."""
@@ -358,8 +379,8 @@ class HumanMotionPlanner:
         e = np.stack([np.cos(phi), np.sin(phi)], 1)
         return xh + l[:, None] * e + self.params.geometry.d_cf * np.stack([np.cos(th), np.sin(th)], 1)
 
-    def _obstacles(self, points: np.ndarray, xh0: np.ndarray, s0: np.ndarray, guess: np.ndarray, ref: np.ndarray):
-        """Select the map points near the predicted motion; relaxed squared clearances."""
+    def _obstacles(self, points: np.ndarray, xh0: np.ndarray, xh1: np.ndarray, s0: np.ndarray, guess: np.ndarray, ref: np.ndarray):
+        """Select the map points near the predicted motion; relaxed clearances (3, n); real-point mask."""
         p, g = self.params, self.params.geometry
         phi = np.concatenate([[s0[1]], guess[:, 1]])
         l = np.concatenate([[s0[2]], guess[:, 2]])
@@ -370,11 +391,11 @@ class HumanMotionPlanner:
         anchors = np.vstack([xh, (xh + xf) / 2, body_circles(xd, th, g).reshape(-1, 2)])
         obs, mask = select_obstacles(points, anchors, p.n_obstacles, p.obstacle_spacing)
         circles0 = body_circles(xd[0], th[0], g)
-        d_h = np.linalg.norm(obs - xh0, axis=1)
+        d_h = np.minimum(np.linalg.norm(obs - xh0, axis=1), np.linalg.norm(obs - xh1, axis=1))
         d_d = np.linalg.norm(obs[:, None, :] - circles0[None], axis=2).min(1)
         d_r = point_segment_distance(obs, xh0, xf[0])
-        req = np.stack([np.minimum(self._r_h, d_h - 1e-3), np.minimum(self._r_d, d_d - 1e-3), np.minimum(self._r_rope, d_r - 1e-3)])
-        return obs, np.where(mask[None, :], np.maximum(req, 0.0), 0.0)
+        req = np.stack([np.minimum(self._r_h, d_h), np.minimum(self._r_d, d_d), np.minimum(self._r_rope, d_r)])
+        return obs, np.where(mask[None, :], np.maximum(req, 0.0), 0.0), mask
 
     def _solve(self, bnd: _Bounds, base: dict, guess: np.ndarray, warm: dict | None) -> dict:
         p = self.params
@@ -440,26 +461,37 @@ class HumanMotionPlanner:
         xh = self._rollout(xh0, res["q"], Fm, phi, alpha, beta)
         xd = self._robot(xh, phi, l, th)
         self._prev = {"w": w, "q": res["q"], "lam_x": res["lam_x"], "lam_g": res["lam_g"]}
-        F = Fm[:, None] * np.stack([np.cos(phi), np.sin(phi)], 1)
+        e_F = np.stack([np.cos(phi), np.sin(phi)], 1)
         return HumanPlan(
-            F=F, l=l, theta=theta0 + (th - th0), xh=xh, xd=xd, q=res["q"].copy(),
+            F=Fm[:, None] * e_F, e_F=e_F, l=l, theta=theta0 + (th - th0), xh=xh, xd=xd, q=res["q"].copy(),
             success=True, status=res["status"], iterations=iterations,
             solve_time_s=time.perf_counter() - t_start, cost=res["cost"], schedules_tried=tries,
+            horizon_s=self.params.N * self.params.T,
         )
 
     def _fail(self, t_start, guess, s0, xh0, q0, status, iterations, tries) -> HumanPlan:
-        """success=False with the guess as placeholder arrays; the previous plan is kept."""
+        """success=False with the guess as placeholder arrays; the previous plan is kept,
+        shifted one step so that it stays aligned with time for the next call."""
         N = self.params.N
+        if self._prev is not None:
+            prev = self._prev
+            self._prev = {
+                "w": np.vstack([prev["w"][1:], prev["w"][-1:]]),
+                "q": np.concatenate([prev["q"][1:], prev["q"][-1:]]),
+                "lam_x": _shift_rows(prev["lam_x"].reshape(N, _NV)),
+                "lam_g": _shift_rows(prev["lam_g"].reshape(N, self._ng_step)),
+            }
         phi = np.concatenate([[s0[1]], guess[:, 1]])
         l = np.concatenate([[s0[2]], guess[:, 2]])
         th = np.concatenate([[s0[3]], guess[:, 3]])
         Fm = np.concatenate([[s0[0]], guess[:, 0]])
         xh = np.tile(xh0, (N + 1, 1))
+        e_F = np.stack([np.cos(phi), np.sin(phi)], 1)
         return HumanPlan(
-            F=Fm[:, None] * np.stack([np.cos(phi), np.sin(phi)], 1), l=l, theta=th, xh=xh,
+            F=Fm[:, None] * e_F, e_F=e_F, l=l, theta=th, xh=xh,
             xd=self._robot(xh, phi, l, th), q=np.full(N + 1, q0, dtype=int), success=False,
             status=status, iterations=iterations, solve_time_s=time.perf_counter() - t_start,
-            schedules_tried=tries,
+            schedules_tried=tries, horizon_s=self.params.N * self.params.T,
         )
 
 

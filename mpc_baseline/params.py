@@ -36,6 +36,8 @@ class IpoptOptions:
     tol: float = 1e-6
     acceptable_tol: float = 1e-4
     acceptable_iter: int = 5
+    constr_viol_tol: float = 1e-6  # absolute (m for clearances); IPOPT's default 1e-4 is loose
+    acceptable_constr_viol_tol: float = 1e-5
     mu_init: float = 1e-2
     hessian_approximation: str = "exact"
     warm_start: bool = True
@@ -64,7 +66,10 @@ class HumanPlannerParams:
     w_dtheta: float = 2.0
     w_l: float = 0.002
     n_obstacles: int = 16
-    obstacle_spacing: float = 0.1  # min spacing of the selected obstacle points (m)
+    # min spacing of the selected points (m): longer walls covered over the 3 s horizon; a
+    # skipped point is kept clear on straight walls, by up to spacing less at a wall's end
+    # (stage 2 keeps the exact clearance)
+    obstacle_spacing: float = 0.06
     softmin_sharpness: float = 100.0  # 1/m; the smooth min is conservative by <= log(n)/sharpness
     max_schedule_tries: int = 5  # NLP solves per plan() at most
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
@@ -85,7 +90,7 @@ class RobotMPCParams:
     vy_max: float = 0.3
     omega_max: float = 1.0
     n_obstacles: int = 16
-    obstacle_spacing: float = 0.1
+    obstacle_spacing: float = 0.0  # the nearest points: exact clearance where the robot moves now
     softmin_sharpness: float = 100.0
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
     ipopt: IpoptOptions = field(default_factory=lambda: IpoptOptions(max_iter=50))

@@ -37,6 +37,8 @@ def ipopt_options(opts: IpoptOptions) -> dict:
         "tol": opts.tol,
         "acceptable_tol": opts.acceptable_tol,
         "acceptable_iter": opts.acceptable_iter,
+        "constr_viol_tol": opts.constr_viol_tol,
+        "acceptable_constr_viol_tol": opts.acceptable_constr_viol_tol,
         "mu_init": opts.mu_init,
         "hessian_approximation": opts.hessian_approximation,
         "linear_solver": opts.linear_solver,
@@ -65,6 +67,16 @@ def softmin(d2: ca.SX, r_req: ca.SX, sharpness: float) -> ca.SX:
     return low - ca.log(ca.sum2(ca.exp(-sharpness * (gap - low)))) / sharpness
 
 
+def inflate(radius: float, spacing: float) -> float:
+    """Clearance to the chosen points that keeps `radius` from a straight wall.
+
+    Greedy selection leaves gaps of up to 2*spacing between chosen points of a
+    wall; a circle midway between two of them is then within `radius` of the
+    wall unless its clearance to them is hypot(radius, spacing).
+    """
+    return float(np.hypot(radius, spacing))
+
+
 def body_circles(xd: np.ndarray, theta: np.ndarray, geom: RobotGeometry) -> np.ndarray:
     """Centres of the two robot circles, shape (..., 2, 2): [front, rear]."""
     e = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
@@ -85,9 +97,8 @@ def select_obstacles(
     """The n map points nearest the anchors (the predicted circle centres).
 
     Greedy in order of distance, skipping points closer than min_spacing to one
-    already taken, so a wall is covered over a longer stretch; keep
-    min_spacing below twice the rope clearance so the rope cannot slip between
-    two chosen points. Returns (n, 2) points, padded far away, and a mask of the
+    already taken, so that a wall is covered over a longer stretch (the
+    clearances are inflated to match, see `inflate`). Returns (n, 2) points, padded far away, and a mask of the
     real ones.
     """
     points = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -127,7 +138,7 @@ class RobotMPC:
         self.params = p = params or RobotMPCParams()
         M, n = p.M, p.n_obstacles
         g = p.geometry
-        self._radius = g.d_s + g.r_d + g.r_obs
+        self._radius = inflate(g.d_s + g.r_d + g.r_obs, p.obstacle_spacing)
 
         U = ca.SX.sym("u", 3, M)
         X = ca.SX.sym("x", 3, M)  # states 1..M (multiple shooting)
@@ -182,8 +193,8 @@ class RobotMPC:
         """Track ref (M+1, 3) from pose x0 (3,); obstacles (n, 2) map points, any n."""
         p = self.params
         M = p.M
-        x0 = _finite(x0, (3,), "x0")
-        ref = _finite(ref, (M + 1, 3), "ref").copy()
+        x0 = finite_array(x0, (3,), "x0")
+        ref = finite_array(ref, (M + 1, 3), "ref").copy()
         # keep the reference yaw on the branch of the current yaw (the cost is wrap-free,
         # but the warm start and the returned angles stay continuous this way)
         ref[:, 2] = x0[2] + np.unwrap((ref[:, 2] - x0[2] + np.pi) % (2 * np.pi) - np.pi)
@@ -192,7 +203,7 @@ class RobotMPC:
         anchors = body_circles(anchors, np.concatenate([ref[:, 2], [x0[2]]]), p.geometry).reshape(-1, 2)
         obs, mask = select_obstacles(obstacles, anchors, p.n_obstacles, p.obstacle_spacing)
         d0 = np.linalg.norm(obs[None, :, :] - body_circles(x0[:2], x0[2], p.geometry)[:, None, :], axis=2).min(0)
-        r_req = np.where(mask, np.maximum(np.minimum(self._radius, d0 - 1e-3), 0.0), 0.0)
+        r_req = np.where(mask, np.maximum(np.minimum(self._radius, d0), 0.0), 0.0)
         dvec = np.asarray(p.D_walking if walking else (1.0, 1.0, 1.0))
         par = np.concatenate([x0, ref.ravel(), obs.ravel(), r_req, dvec])
 
@@ -228,7 +239,8 @@ def _shift(a: np.ndarray) -> np.ndarray:
     return np.vstack([a[1:], a[-1:]]).ravel()
 
 
-def _finite(a: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
+def finite_array(a: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """a as a float array of the given shape, or a ValueError naming it."""
     a = np.asarray(a, dtype=float)
     if a.shape != shape:
         raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")

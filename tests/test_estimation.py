@@ -245,6 +245,23 @@ def test_deterministic() -> None:
     assert np.array_equal(a.est, b.est) and np.array_equal(a.cov, b.cov)
 
 
+def test_sigma_points_follow_filterpy() -> None:
+    """The hand-drawn sigma points are filterpy's Julier points (yaw near pi, so the wrap matters)."""
+    from filterpy.kalman import JulierSigmaPoints
+
+    ukf = HumanRobotUKF(None, np.array([-1.5, 0.2, 0.1, -0.1, np.pi - 0.01, 0.3, 0.0]))
+    for _ in range(3):
+        ukf.predict(np.array([0.4, 0.0, 0.2]), 20.0)
+
+    def subtract(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        d = np.subtract(a, b)
+        d[4] = wrap_angle(d[4])
+        return d
+
+    ref = JulierSigmaPoints(7, kappa=ukf.params.kappa, subtract=subtract).sigma_points(ukf.x, ukf.P)
+    np.testing.assert_allclose(ukf._sigma_points(), ref, rtol=0.0, atol=1e-12)
+
+
 def test_ellipse_axes() -> None:
     semi, angle = ellipse_axes(np.diag([0.04, 0.01]))
     r = np.sqrt(chi2.ppf(0.95, 2))

@@ -20,6 +20,7 @@ import serial
 
 from deploy.fcd.protocol import (
     CmdResult,
+    Flag,
     FrameDecoder,
     MsgType,
     Packet,
@@ -96,6 +97,9 @@ class FcdDriver:
         self._period = 1.0 / heartbeat_hz
         self._serial: serial.Serial | None = None
         self._tx_lock = threading.Lock()
+        # One command in flight at a time: telemetry reports only the latest
+        # command's result, so a later command would mask an earlier one.
+        self._cmd_lock = threading.Lock()
         self._cond = threading.Condition()
         self._history: collections.deque[Telemetry] = collections.deque(maxlen=history)
         self._latest: Telemetry | None = None
@@ -108,7 +112,7 @@ class FcdDriver:
 
     # -- lifecycle ---------------------------------------------------------
     def connect(self) -> None:
-        """Open the port and wait for the first telemetry."""
+        """Open the port, wait for telemetry and for the load cell's first reading."""
         if self._thread is not None:
             raise FcdError("already connected; close() first")
         self._open()
@@ -123,6 +127,14 @@ class FcdDriver:
                 f"no telemetry from {self.port_name} within {self.connect_timeout_s} s: "
                 "is it an FCD, at the right baud rate?"
             ) from None
+        with self._cond:
+            # Just after boot the load cell has not reported yet and ARM would be refused.
+            if not self._cond.wait_for(self._sensor_ready, self.connect_timeout_s):
+                log.warning("FCD on %s reports no load-cell reading yet; arm() will be refused", self.port_name)
+
+    def _sensor_ready(self) -> bool:
+        t = self._latest
+        return t is not None and bool(t.flags & Flag.TARED)
 
     def close(self) -> None:
         """Stop the I/O thread and close the port (without disarming)."""
@@ -201,10 +213,13 @@ class FcdDriver:
 
     # -- internals ---------------------------------------------------------
     def _command(self, msg_type: MsgType, payload: bytes, wait: bool) -> None:
-        link = self.reconnects
-        seq = self._send(msg_type, payload)
-        if not wait:
-            return
+        with self._cmd_lock:
+            link = self.reconnects
+            seq = self._send(msg_type, payload)
+            if wait:
+                self._confirm(msg_type, seq, link)
+
+    def _confirm(self, msg_type: MsgType, seq: int, link: int) -> None:
         deadline = time.monotonic() + self.timeout_s
         with self._cond:
             while True:
@@ -241,8 +256,7 @@ class FcdDriver:
             raise FcdDisconnected(f"cannot open {self.port_name}: {e}") from e
         port.reset_input_buffer()  # stale telemetry from before we opened
         self._decoder = FrameDecoder()
-        with self._cond:
-            self._clock = None
+        self._clock = None
         self._serial = port
 
     def _drop_port(self) -> None:

@@ -1,0 +1,216 @@
+"""Seeded evaluation episodes, their on-disk results, the summary and the plots.
+
+On disk, under an output folder:
+    episodes.jsonl          one line per finished episode: controller, seed, metrics
+    series/NAME__SEED.npz   its ground-truth series at the control rate (what the plots read)
+    summary.json, summary.md, plots/*.png
+The npz is written atomically before its JSONL line, so a line always has its series, and a
+crash mid-line loses only that line (it is skipped on resume).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import guide_env  # noqa: F401  (registers GuideDog-v0)
+from guide_env import metrics as M
+from guide_env.fileio import atomic_write, atomic_write_json, atomic_write_text
+
+METRIC_KEYS = ("F_dot_rms", "theta_dot_rms", "t_over_Fmax", "n_state_changes")
+COUNT_KEYS = ("human_collisions", "robot_collisions", "rope_contacts", "solver_failures")
+
+
+@dataclass
+class EpisodeResult:
+    controller: str
+    seed: int
+    metrics: dict[str, float]
+    planned: dict[str, float] | None = None
+    series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+
+
+def run_episode(name: str, seed: int, env_kwargs: dict[str, Any], config: str | None = None) -> EpisodeResult:
+    """One episode of controller ``name`` on ``seed``; never raises for a controller failure."""
+    from agents.registry import make_controller
+
+    controller, overrides = make_controller(name)
+    env = gym.make("GuideDog-v0", config=config, **{**env_kwargs, **overrides})
+    try:
+        obs, info = env.reset(seed=seed)
+        controller.reset(info["scenario"])
+        while True:
+            obs, _, terminated, truncated, step_info = env.step(controller.act(obs))
+            if terminated or truncated:
+                break
+        metrics = dict(step_info["metrics"])
+        stats = getattr(controller, "stats", {}) or {}
+        metrics["solver_failures"] = float(stats.get("solver_failures", 0))
+        series = env.unwrapped.episode_log
+        planned = None
+        planned_series = getattr(controller, "planned_series", None)
+        if callable(planned_series):
+            ps = planned_series()
+            if ps is not None:
+                series.update({f"planned_{k}": np.asarray(v) for k, v in ps.items()})
+                planned = planned_metrics(ps, env.unwrapped.dt, env.unwrapped.cfg.reward.f_max)
+        return EpisodeResult(name, seed, metrics, planned, series)
+    finally:
+        env.close()
+
+
+def planned_metrics(ps: dict[str, np.ndarray], dt: float, f_max: float) -> dict[str, float]:
+    """The paper's `planned` row: the plan's force series interpolated to the control rate."""
+    t = np.arange(ps["t"][0], ps["t"][-1] + 1e-9, dt)
+    force = M.planned_force_series(ps["t"], ps["force"], dt)
+    human = np.stack([np.interp(t, ps["t"], ps["human"][:, i]) for i in range(2)], axis=1)
+    q = np.interp(t, ps["t"], ps["q"]).round()
+    return M.episode_metrics(
+        force=force[: len(t)], positions=human, q=q, dt=dt, f_max=f_max, success=True,
+        time_to_goal=float(t[-1] - t[0]), human_collisions=0, robot_collisions=0, rope_contacts=0,
+    )
+
+
+def _series_path(out: Path, controller: str, seed: int) -> Path:
+    safe = controller.replace("/", "_").replace(":", "-")
+    return out / "series" / f"{safe}__{seed}.npz"
+
+
+def save_result(out: Path, r: EpisodeResult) -> None:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **r.series)
+    atomic_write(_series_path(out, r.controller, r.seed), lambda f: f.write(buf.getvalue()))
+    line = json.dumps({"controller": r.controller, "seed": r.seed, "metrics": r.metrics, "planned": r.planned})
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "episodes.jsonl", "a") as f:
+        f.write(line + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def load_results(out: Path) -> dict[tuple[str, int], EpisodeResult]:
+    """Finished episodes in ``out`` (a torn last line from a crash is skipped)."""
+    results: dict[tuple[str, int], EpisodeResult] = {}
+    path = out / "episodes.jsonl"
+    if not path.exists():
+        return results
+    for line in path.read_text().splitlines():
+        try:
+            d = json.loads(line)
+            r = EpisodeResult(d["controller"], int(d["seed"]), d["metrics"], d.get("planned"))
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            continue
+        if _series_path(out, r.controller, r.seed).exists():
+            results[(r.controller, r.seed)] = r
+    return results
+
+
+def load_series(out: Path, controller: str, seed: int) -> dict[str, np.ndarray]:
+    with np.load(_series_path(out, controller, seed)) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    v = np.array([x for x in values if x is not None and np.isfinite(x)], dtype=float)
+    if len(v) == 0:
+        return {"mean": float("nan"), "std": float("nan")}
+    return {"mean": float(v.mean()), "std": float(v.std())}
+
+
+def summarise(results: dict[tuple[str, int], EpisodeResult], controllers: list[str]) -> dict[str, Any]:
+    """Per controller: metric means/std over the seeds every compared controller succeeded on,
+    success rate, counts, time to goal, and the fair-comparison RCI."""
+    by_ctrl = {c: {s: r for (cc, s), r in results.items() if cc == c} for c in controllers}
+    seeds_all = [set(v) for v in by_ctrl.values() if v]
+    common = set.intersection(*seeds_all) if seeds_all else set()
+    paired = sorted(s for s in common if all(by_ctrl[c][s].metrics["success"] for c in controllers))
+    summary: dict[str, Any] = {}
+    rows: dict[str, np.ndarray] = {}
+    for c in controllers:
+        eps = by_ctrl[c]
+        ok = [eps[s] for s in paired]
+        entry: dict[str, Any] = {
+            "episodes": len(eps),
+            "success_rate": float(np.mean([r.metrics["success"] for r in eps.values()])) if eps else float("nan"),
+            "paired_seeds": len(paired),
+            "time_to_goal": _stats([r.metrics["time_to_goal"] for r in eps.values() if r.metrics["success"]]),
+        }
+        for k in METRIC_KEYS:
+            entry[k] = _stats([r.metrics[k] for r in ok])
+        for k in COUNT_KEYS:
+            entry[k] = float(sum(r.metrics.get(k, 0.0) for r in eps.values()))
+        summary[c] = entry
+        rows[c] = np.array([entry[k]["mean"] for k in METRIC_KEYS])
+        planned = [eps[s].planned for s in paired if eps[s].planned]
+        if planned and "planned" not in summary:
+            summary["planned"] = {k: _stats([p[k] for p in planned]) for k in METRIC_KEYS}
+            summary["planned"]["source"] = c
+            rows["planned"] = np.array([summary["planned"][k]["mean"] for k in METRIC_KEYS])
+    references = {k: rows[k] for k in M.REFERENCE_METHODS if k in rows and np.all(np.isfinite(rows[k]))}
+    for name, row in rows.items():
+        if np.all(np.isfinite(row)) and references:
+            summary[name]["rci"] = M.fair_rci(references, name, row)
+            summary[name]["rci_references"] = sorted(set(references) | {name})
+    return summary
+
+
+def write_summary(out: Path, summary: dict[str, Any], args: Any) -> None:
+    meta = {"scenario": args.scenario, "episodes": args.episodes, "seed": args.seed, "human": args.human}
+    atomic_write_json(out / "summary.json", {"meta": meta, "controllers": summary})
+    atomic_write_text(out / "summary.md", summary_table(summary, meta))
+
+
+def _fmt(x: Any, nd: int = 3) -> str:
+    if isinstance(x, dict):
+        x = x.get("mean")
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{nd}f}"
+
+
+def summary_table(summary: dict[str, Any], meta: dict[str, Any]) -> str:
+    lines = [
+        f"Scenario `{meta['scenario']}`, {meta['episodes']} episodes from seed {meta['seed']}, {meta['human']} humans.",
+        "Comfort metrics are means over the seeds on which every listed controller succeeded.",
+        "",
+        "| method | F_dot_rms (N/s) | theta_dot_rms (rad/s) | t_over_Fmax (s) | n_state_changes | RCI | success | time to goal (s) | collisions h/r | rope contacts | solver failures |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, e in summary.items():
+        lines.append(
+            f"| {name} | {_fmt(e.get('F_dot_rms'))} | {_fmt(e.get('theta_dot_rms'))} | {_fmt(e.get('t_over_Fmax'))} | "
+            f"{_fmt(e.get('n_state_changes'), 1)} | {_fmt(e.get('rci'), 4)} | {_fmt(e.get('success_rate'), 2)} | "
+            f"{_fmt(e.get('time_to_goal'), 1)} | {_fmt(e.get('human_collisions'), 0)}/{_fmt(e.get('robot_collisions'), 0)} | "
+            f"{_fmt(e.get('rope_contacts'), 0)} | {_fmt(e.get('solver_failures'), 0)} |"
+        )
+    lines += ["", "Paper, Table I (real robot, one route):", "", "| method | F_dot_rms | theta_dot_rms | t_over_Fmax | n_state_changes | RCI |", "| --- | --- | --- | --- | --- | --- |"]
+    for name, row in M.PAPER_TABLE_I.items():
+        lines.append(f"| {name} | " + " | ".join(str(v) for v in row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_plots(out: Path, results: dict[tuple[str, int], EpisodeResult], controllers: list[str], scenario: str) -> None:
+    """Per controller, its first seed: trajectories on the map with UKF ellipses, and force plots."""
+    from guide_env.render import plot_episode, plot_forces
+    from guide_env.scenarios import load_scenario
+
+    for c in controllers:
+        seeds = sorted(s for (cc, s) in results if cc == c)
+        if not seeds:
+            continue
+        seed = seeds[0]
+        series = load_series(out, c, seed)
+        safe = c.replace("/", "_").replace(":", "-")
+        title = f"{c}, {scenario}, seed {seed}"
+        plot_forces(series, out / "plots" / f"force_{safe}.png", title=title)
+        sc = load_scenario(scenario, seed=seed)
+        plot_episode(sc.grid, series, series.get("path"), sc.goal, out / "plots" / f"trajectory_{safe}.png",
+                     title=title, ellipses_every=2.0)

@@ -1,0 +1,51 @@
+"""Controllers by name, each with the env settings it is compared under.
+
+``make_controller("mpc")`` or ``"ppo:runs/x/model.zip"``: the part after the colon is passed to
+the factory (a model path for learned controllers). The paper's comparison methods differ only
+in traction: ``inelastic`` and ``elastic`` run the same planning with the reel fixed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from guide_env.controller import Controller
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    factory: Callable[[str | None], Controller]
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+    help: str = ""
+
+
+def _baseline(_: str | None) -> Controller:
+    from agents.baselines import PathFollower
+
+    return PathFollower()
+
+
+REGISTRY: dict[str, ControllerSpec] = {
+    "baseline": ControllerSpec(_baseline, {"traction": "fcd"}, "path follower at a constant 18 N (FCD on)"),
+    "baseline_elastic": ControllerSpec(_baseline, {"traction": "elastic"}, "path follower, elastic rope, no FCD"),
+    "baseline_inelastic": ControllerSpec(_baseline, {"traction": "inelastic"}, "path follower, inelastic leash"),
+}
+
+
+def parse_name(name: str) -> tuple[str, str | None]:
+    base, _, arg = name.partition(":")
+    if base not in REGISTRY:
+        choices = ", ".join(f"{k} ({v.help})" for k, v in REGISTRY.items())
+        raise ValueError(f"unknown controller {base!r}; choose from: {choices}")
+    return base, arg or None
+
+
+def make_controller(name: str) -> tuple[Controller, dict[str, Any]]:
+    """The controller and the env overrides it runs under."""
+    base, arg = parse_name(name)
+    spec = REGISTRY[base]
+    controller = spec.factory(arg)
+    controller.name = name
+    return controller, dict(spec.env_overrides)

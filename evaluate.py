@@ -1,0 +1,106 @@
+#!/usr/bin/env python
+"""Evaluate controllers on a scenario and write a Table-I-style comparison.
+
+Example:
+    python evaluate.py --controllers mpc,elastic,inelastic --scenario paper_route \\
+        --episodes 20 --seed 0 --out results/paper_route
+
+Episodes run in worker processes; episode k of every controller uses seed ``seed + k``, so
+all controllers meet the same humans. Each finished episode is written at once (atomically),
+so an interrupted run resumes where it stopped when started again with the same --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from agents.evaluation import (
+    EpisodeResult,
+    load_results,
+    run_episode,
+    save_result,
+    summarise,
+    write_plots,
+    write_summary,
+)
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        description="Run seeded episodes of each controller and write summary.json, summary.md, plots and logs.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--controllers", default="baseline", help="comma-separated names (see agents/registry.py); NAME:PATH loads a model")
+    p.add_argument("--scenario", default="paper_route", help="built-in name (corridor, l_turn, doorway, paper_route, random_office) or a scenario YAML path")
+    p.add_argument("--episodes", type=int, default=20, help="episodes per controller")
+    p.add_argument("--seed", type=int, default=0, help="first episode seed; episode k uses seed + k")
+    p.add_argument("--workers", type=int, default=max(1, min(4, mp.cpu_count())), help="parallel worker processes")
+    p.add_argument("--out", type=Path, default=Path("results/eval"), help="output folder (resumed if it exists)")
+    p.add_argument("--config", default=None, help="env config YAML (default configs/env.yaml)")
+    p.add_argument("--human", choices=("population", "paper"), default="population", help="stochastic population or the deterministic paper human")
+    p.add_argument("--fresh", action="store_true", help="discard finished episodes in --out instead of resuming")
+    args = p.parse_args(argv)
+    if args.episodes < 1:
+        p.error("--episodes must be >= 1")
+    if args.workers < 1:
+        p.error("--workers must be >= 1")
+    args.controller_list = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    if not args.controller_list:
+        p.error("--controllers is empty")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from agents.registry import parse_name
+
+    try:
+        for name in args.controller_list:
+            parse_name(name)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    out: Path = args.out
+    done = {} if args.fresh else load_results(out)
+    env_kwargs: dict[str, Any] = {"scenario": args.scenario, "human": {"model": args.human}}
+    jobs = [
+        (name, args.seed + k, env_kwargs, args.config, str(out))
+        for name in args.controller_list
+        for k in range(args.episodes)
+        if (name, args.seed + k) not in done
+    ]
+    if done:
+        print(f"resuming: {len(done)} episodes already in {out}, {len(jobs)} to run")
+    results: dict[tuple[str, int], EpisodeResult] = dict(done)
+    try:
+        with mp.get_context("spawn").Pool(args.workers) as pool:
+            for result in tqdm(pool.imap_unordered(_run, jobs), total=len(jobs), desc="episodes", unit="ep"):
+                save_result(out, result)
+                results[(result.controller, result.seed)] = result
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: {len(results)} finished episodes are saved in {out}; run again to resume", file=sys.stderr)
+        return 130
+    selected = {k: v for k, v in results.items() if k[0] in args.controller_list and args.seed <= k[1] < args.seed + args.episodes}
+    summary = summarise(selected, args.controller_list)
+    write_summary(out, summary, args)
+    write_plots(out, selected, args.controller_list, args.scenario)
+    print((out / "summary.md").read_text())
+    return 0
+
+
+def _run(job: tuple[str, int, dict[str, Any], str | None, str]) -> EpisodeResult:
+    name, seed, env_kwargs, config, _ = job
+    return run_episode(name, seed, env_kwargs, config)
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=3, suppress=True)
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""Shared helpers for the MPC tests: obstacle maps and plan checks (not a conftest, so the
+name cannot clash with other test folders)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mpc_baseline.human_planner import HumanPlan, next_state, walking_speed
+from mpc_baseline.params import HumanPlannerParams
+from mpc_baseline.robot_mpc import body_circles, point_segment_distance
+
+SUBJECTS = {"H1": (0.0105, -0.0290), "H2": (0.0278, 0.0444)}
+TOL = 1e-4
+
+
+def wall(a, b, res: float = 0.05) -> np.ndarray:
+    """Obstacle points every res metres from a to b."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    n = int(np.ceil(np.linalg.norm(b - a) / res)) + 1
+    return a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+
+
+def check_plan(
+    plan: HumanPlan, p: HumanPlannerParams, alpha: float, beta: float, all_points: np.ndarray | None = None
+) -> None:
+    """Every constraint of the paper's NLP, evaluated on the returned plan (k >= 1)."""
+    g = p.geometry
+    N = p.N
+    Fm = np.linalg.norm(plan.F, axis=1)
+    eF = plan.e_F
+    np.testing.assert_allclose(plan.F, Fm[:, None] * eF, atol=1e-9)
+    eth = np.stack([np.cos(plan.theta), np.sin(plan.theta)], 1)
+    assert np.all(Fm[1:] >= p.F_min - TOL) and np.all(Fm[1:] <= p.F_max + TOL)
+    assert np.all(plan.l[1:] >= p.l_min - TOL) and np.all(plan.l[1:] <= p.l_max + TOL)
+    assert np.all(np.sum(eF[1:] * eF[:-1], axis=1) >= np.cos(p.phi_F) - TOL)
+    assert np.all(np.sum(eF[1:] * eth[1:], axis=1) >= np.cos(p.phi_theta) - TOL)
+    # the hybrid model: exact transition rule and walking step
+    for k in range(N):
+        assert plan.q[k + 1] == next_state(int(plan.q[k]), Fm[k + 1], Fm[k], p.F_th, p.delta_F * p.T)
+        step = plan.q[k] * walking_speed(Fm[k], alpha, beta) * eF[k] * p.T
+        np.testing.assert_allclose(plan.xh[k + 1], plan.xh[k] + step, atol=1e-9)
+    np.testing.assert_allclose(plan.xd, plan.xh + plan.l[:, None] * eF + g.d_cf * eth, atol=1e-9)
+    # clearances against the points planned against (relaxed where the start violated them)
+    req = plan.clearance
+    for k in range(1, N + 1):
+        xf = plan.xd[k] - g.d_cf * eth[k]
+        assert np.all(np.linalg.norm(plan.obstacles - plan.xh[k], axis=1) >= req[0] - TOL)
+        for c in body_circles(plan.xd[k], plan.theta[k], g):
+            assert np.all(np.linalg.norm(plan.obstacles - c, axis=1) >= req[1] - TOL)
+        assert np.all(point_segment_distance(plan.obstacles, plan.xh[k], xf) >= req[2] - TOL)
+    if all_points is None:
+        return
+    # and against every map point, with the nominal clearances
+    r_h, r_d, r_rope = g.d_s + g.r_h + g.r_obs, g.d_s + g.r_d + g.r_obs, g.rope_clearance + g.r_obs
+    for k in range(1, N + 1):
+        assert np.linalg.norm(all_points - plan.xh[k], axis=1).min() >= r_h - TOL
+        for c in body_circles(plan.xd[k], plan.theta[k], g):
+            assert np.linalg.norm(all_points - c, axis=1).min() >= r_d - TOL
+        xf = plan.xd[k] - g.d_cf * eth[k]
+        assert point_segment_distance(all_points, plan.xh[k], xf).min() >= r_rope - TOL

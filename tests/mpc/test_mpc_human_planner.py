@@ -1,0 +1,139 @@
+import numpy as np
+import pytest
+
+from mpc_checks import SUBJECTS, check_plan, wall
+from mpc_baseline.human_planner import HumanMotionPlanner, next_state
+from mpc_baseline.params import HumanPlannerParams
+
+P = HumanPlannerParams()
+
+
+@pytest.fixture(scope="module")
+def planner() -> HumanMotionPlanner:
+    return HumanMotionPlanner(P)
+
+
+def corridor() -> np.ndarray:
+    return np.vstack([wall((-2, 0.9), (30, 0.9)), wall((-2, -0.9), (30, -0.9))])
+
+
+def advance(plan):
+    """Perfect execution of one planner step."""
+    return plan.xh[1], plan.xd[1], plan.theta[1], float(np.linalg.norm(plan.F[1])), int(plan.q[1])
+
+
+def test_transition_rule_matches_paper():
+    jump = P.delta_F * P.T  # 3 N per step
+    assert next_state(0, 5.0, 1.0, P.F_th, jump) == 1  # jerk starts walking
+    assert next_state(0, 3.0, 1.0, P.F_th, jump) == 0
+    assert next_state(0, 9.0, 8.5, P.F_th, jump) == 1  # above threshold
+    assert next_state(1, 9.0, 10.0, P.F_th, jump) == 1
+    assert next_state(1, 6.0, 10.0, P.F_th, jump) == 0  # sudden release stops
+    assert next_state(1, 7.0, 7.5, P.F_th, jump) == 0  # below threshold stops
+
+
+@pytest.mark.parametrize("subject", ["H1", "H2"])
+def test_corridor_tracking_and_constraints(planner, subject):
+    alpha, beta = SUBJECTS[subject]
+    obstacles = corridor()
+    planner.reset()
+    xh, xd, th, F, q = np.zeros(2), np.array([1.3, 0.0]), 0.0, 0.0, 0
+    speed = 0.3
+    for _ in range(12):
+        ref = np.column_stack([xh[0] + 0.1 + speed * P.T * np.arange(P.N + 1), np.zeros(P.N + 1)])
+        plan = planner.plan(xh, xd, th, F, q, ref, obstacles, alpha, beta)
+        assert plan.success, plan.status
+        check_plan(plan, P, alpha, beta, all_points=obstacles)
+        xh, xd, th, F, q = advance(plan)
+    assert q == 1 and np.all(plan.q == 1)
+    assert abs(xh[1]) < 0.05 and np.max(np.abs(plan.xh[:, 1])) < 0.1  # stays on the centre line
+    assert xh[0] > 0.3  # walked forward
+    # the terminal point follows the reference's end
+    assert np.linalg.norm(plan.xh[-1] - ref[-1]) < 0.6
+
+
+def test_committed_step_into_box_fails_without_raising(planner):
+    alpha, beta = SUBJECTS["H2"]
+    ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    ring = 0.42 * np.column_stack([np.cos(ang), np.sin(ang)])
+    planner.reset()
+    plan = planner.plan(np.zeros(2), np.array([1.3, 0.0]), 0.0, 30.0, 1, np.zeros((P.N + 1, 2)), ring, alpha, beta)
+    assert not plan.success
+    assert "collides" in plan.status
+
+
+def test_robot_in_dead_end_is_infeasible(planner):
+    """Human walking at the robot, which is boxed into a dead end: l >= l_min cannot hold."""
+    alpha, beta = SUBJECTS["H2"]
+    xd = np.array([1.25, 0.0])  # l0 = 0.9
+    r = P.geometry.d_s + P.geometry.r_d + P.geometry.r_obs + 0.005
+    box = np.vstack(
+        [wall((-1, r), (xd[0] + 0.18 + r, r)), wall((-1, -r), (xd[0] + 0.18 + r, -r)),
+         wall((xd[0] + 0.18 + r, -r), (xd[0] + 0.18 + r, r))]
+    )
+    ref = np.column_stack([np.linspace(0, 3, P.N + 1), np.zeros(P.N + 1)])
+    planner.reset()
+    plan = planner.plan(np.zeros(2), xd, 0.0, 25.0, 1, ref, box, alpha, beta)
+    assert not plan.success
+    assert plan.xh.shape == (P.N + 1, 2) and plan.q.shape == (P.N + 1,)
+
+
+def test_narrow_bend_stops_then_restarts(planner):
+    """Hairpin around a wall end: the human-rope-robot chain (~2.2 m) cannot
+    swing round while the human walks, so the plan stops the human (force below
+    F_th), repositions the robot, and walks on."""
+    alpha, beta = SUBJECTS["H2"]
+    w, end = 1.4, 1.8  # corridor width, turning room beyond the divider
+    walls = np.vstack([wall((-10, 0), (0, 0)), wall((-10, -w), (end, -w)),
+                       wall((-10, w), (end, w)), wall((end, -w), (end, w))])
+    R = w / 2
+    ang = np.linspace(-np.pi / 2, np.pi / 2, 80)
+    path = np.vstack([wall((-8, -R), (0, -R), 0.01), np.column_stack([R * np.cos(ang), R * np.sin(ang)]),
+                      wall((0, R), (-10, R), 0.01)])
+    s = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    progress = [0.0]
+
+    def reference(xh):
+        # nearest path point, never more than 0.3 m behind the progress made
+        i = np.argmin(np.linalg.norm(path - xh, axis=1) + 10 * (s < progress[0] - 0.3))
+        progress[0] = s[i]
+        ss = s[i] + 0.1 + 0.5 * P.T * np.arange(P.N + 1)
+        return np.column_stack([np.interp(ss, s, path[:, 0]), np.interp(ss, s, path[:, 1])])
+
+    planner.reset()
+    xh, xd, th, F, q = np.array([-4.0, -R]), np.array([-2.45, -R]), 0.0, 10.0, 1
+    executed = [q]
+    for _ in range(60):
+        plan = planner.plan(xh, xd, th, F, q, reference(xh), walls, alpha, beta)
+        assert plan.success, plan.status
+        check_plan(plan, P, alpha, beta)
+        xh, xd, th, F, q = advance(plan)
+        executed.append(q)
+        if np.count_nonzero(np.diff(executed)) >= 2:  # stopped, then walked again
+            break
+    changes = np.diff(np.array(executed))
+    assert np.any(changes == -1), "the human never stopped"
+    assert np.any(changes[np.argmax(changes == -1):] == 1), "the human never restarted"
+
+
+def test_bad_inputs_raise(planner):
+    alpha, beta = SUBJECTS["H1"]
+    ref = np.zeros((P.N + 1, 2))
+    with pytest.raises(ValueError, match="ref_path"):
+        planner.plan(np.zeros(2), np.array([1.3, 0]), 0.0, 5.0, 0, np.zeros((3, 2)), np.zeros((0, 2)), alpha, beta)
+    with pytest.raises(ValueError, match="q0"):
+        planner.plan(np.zeros(2), np.array([1.3, 0]), 0.0, 5.0, 2, ref, np.zeros((0, 2)), alpha, beta)
+    with pytest.raises(ValueError, match="xh0"):
+        planner.plan(np.array([np.nan, 0]), np.array([1.3, 0]), 0.0, 5.0, 0, ref, np.zeros((0, 2)), alpha, beta)
+
+
+def test_robot_reference_interpolates_plan(planner):
+    alpha, beta = SUBJECTS["H2"]
+    planner.reset()
+    ref = np.column_stack([0.1 + 0.1 * np.arange(P.N + 1), np.zeros(P.N + 1)])
+    plan = planner.plan(np.zeros(2), np.array([1.3, 0.0]), 0.0, 10.0, 1, ref, corridor(), alpha, beta)
+    assert plan.success
+    r = plan.robot_reference(0.0, 10, 0.05)
+    assert r.shape == (11, 3)
+    np.testing.assert_allclose(r[0], [*plan.xd[0], plan.theta[0]])
+    np.testing.assert_allclose(r[4], [*plan.xd[1], plan.theta[1]])  # 0.2 s = one planner step
