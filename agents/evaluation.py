@@ -35,6 +35,11 @@ class EpisodeResult:
     seed: int
     metrics: dict[str, float]
     planned: dict[str, float] | None = None
+    # identification phase (up to the controller's stats["identification_end_t"]) and guidance
+    # (from it) apart; `metrics` stays whole-episode: the manoeuvre is part of the method
+    metrics_identification: dict[str, float] | None = None
+    metrics_guidance: dict[str, float] | None = None
+    controller_stats: dict[str, float] | None = None
     series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
 
@@ -48,7 +53,9 @@ def run_episode(name: str, seed: int, env_kwargs: dict[str, Any], config: str | 
         obs, info = env.reset(seed=seed)
         controller.reset(info["scenario"])
         while True:
-            obs, _, terminated, truncated, step_info = env.step(controller.act(obs))
+            action = controller.act(obs)
+            env.unwrapped.set_fcd_hold(getattr(controller, "fcd_hold", False) or env.unwrapped.cfg.fcd.hold)
+            obs, _, terminated, truncated, step_info = env.step(action)
             if terminated or truncated:
                 break
         metrics = dict(step_info["metrics"])
@@ -62,7 +69,10 @@ def run_episode(name: str, seed: int, env_kwargs: dict[str, Any], config: str | 
             if ps is not None:
                 series.update({f"planned_{k}": np.asarray(v) for k, v in ps.items()})
                 planned = planned_metrics(ps, env.unwrapped.dt, env.unwrapped.cfg.reward.f_max)
-        return EpisodeResult(name, seed, metrics, planned, series)
+        t_id = float(stats.get("identification_end_t", 0.0) or 0.0)
+        phases = split_metrics(series, t_id, env.unwrapped.dt, env.unwrapped.cfg.reward.f_max) if t_id > 0 else (None, None)
+        scalars = {k: float(v) for k, v in stats.items() if isinstance(v, (int, float, bool))}
+        return EpisodeResult(name, seed, metrics, planned, *phases, scalars, series=series)
     finally:
         env.close()
 
@@ -74,9 +84,20 @@ def planned_metrics(ps: dict[str, np.ndarray], dt: float, f_max: float) -> dict[
     human = np.stack([np.interp(t, ps["t"], ps["human"][:, i]) for i in range(2)], axis=1)
     q = np.interp(t, ps["t"], ps["q"]).round()
     return M.episode_metrics(
-        force=force[: len(t)], positions=human, q=q, dt=dt, f_max=f_max, success=True,
-        time_to_goal=float(t[-1] - t[0]), human_collisions=0, robot_collisions=0, rope_contacts=0,
-    )
+        force=force[: len(t)], positions=human, walking=q, dt=dt, f_max=f_max, success=True,
+        time_to_goal=float(t[-1] - t[0]),
+    ).as_dict()
+
+
+def split_metrics(series: dict[str, np.ndarray], t_split: float, dt: float, f_max: float) -> tuple[dict, dict]:
+    """Comfort metrics of the log before and after t_split (both include the sample at t_split)."""
+    t = series["t"]
+    out = []
+    for keep in (t <= t_split + 1e-9, t >= t_split - 1e-9):
+        m = M.episode_metrics(series["force"][keep], series["track"][keep], series["q"][keep], dt, f_max, success=True)
+        d = m.as_dict() if hasattr(m, "as_dict") else dict(m)
+        out.append({k: float(d[k]) for k in METRIC_KEYS})
+    return out[0], out[1]
 
 
 def _series_path(out: Path, controller: str, seed: int) -> Path:
@@ -88,7 +109,9 @@ def save_result(out: Path, r: EpisodeResult) -> None:
     buf = io.BytesIO()
     np.savez_compressed(buf, **r.series)
     atomic_write(_series_path(out, r.controller, r.seed), lambda f: f.write(buf.getvalue()))
-    line = json.dumps({"controller": r.controller, "seed": r.seed, "metrics": r.metrics, "planned": r.planned})
+    line = json.dumps({"controller": r.controller, "seed": r.seed, "metrics": r.metrics, "planned": r.planned,
+                       "metrics_identification": r.metrics_identification, "metrics_guidance": r.metrics_guidance,
+                       "controller_stats": r.controller_stats})
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "episodes.jsonl", "a") as f:
         f.write(line + "\n")
@@ -105,7 +128,8 @@ def load_results(out: Path) -> dict[tuple[str, int], EpisodeResult]:
     for line in path.read_text().splitlines():
         try:
             d = json.loads(line)
-            r = EpisodeResult(d["controller"], int(d["seed"]), d["metrics"], d.get("planned"))
+            r = EpisodeResult(d["controller"], int(d["seed"]), d["metrics"], d.get("planned"),
+                              d.get("metrics_identification"), d.get("metrics_guidance"), d.get("controller_stats"))
         except (json.JSONDecodeError, KeyError, TypeError, ValueError):
             continue
         if _series_path(out, r.controller, r.seed).exists():
@@ -147,6 +171,10 @@ def summarise(results: dict[tuple[str, int], EpisodeResult], controllers: list[s
             entry[k] = _stats([r.metrics[k] for r in ok])
         for k in COUNT_KEYS:
             entry[k] = float(sum(r.metrics.get(k, 0.0) for r in eps.values()))
+        for phase in ("identification", "guidance"):
+            split = [getattr(r, f"metrics_{phase}") for r in ok if getattr(r, f"metrics_{phase}")]
+            if split:
+                entry[f"{phase}_only"] = {k: _stats([m[k] for m in split]) for k in METRIC_KEYS}
         summary[c] = entry
         rows[c] = np.array([entry[k]["mean"] for k in METRIC_KEYS])
         planned = [eps[s].planned for s in paired if eps[s].planned]

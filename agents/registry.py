@@ -27,7 +27,16 @@ def _baseline(_: str | None) -> Controller:
     return PathFollower()
 
 
+def _mpc(_: str | None) -> Controller:
+    from mpc_baseline.controller import MPCController
+
+    return MPCController()
+
+
 REGISTRY: dict[str, ControllerSpec] = {
+    "mpc": ControllerSpec(_mpc, {"traction": "fcd"}, "the paper's two-stage MPC with the FCD (identification first)"),
+    "elastic": ControllerSpec(_mpc, {"traction": "elastic"}, "the same planning, elastic rope, reel fixed"),
+    "inelastic": ControllerSpec(_mpc, {"traction": "inelastic"}, "the same planning, inelastic leash"),
     "baseline": ControllerSpec(_baseline, {"traction": "fcd"}, "path follower at a constant 18 N (FCD on)"),
     "baseline_elastic": ControllerSpec(_baseline, {"traction": "elastic"}, "path follower, elastic rope, no FCD"),
     "baseline_inelastic": ControllerSpec(_baseline, {"traction": "inelastic"}, "path follower, inelastic leash"),

@@ -32,6 +32,10 @@ from guide_env.traction import Traction, rope_forces
 from guide_env.walls import build_walls
 
 
+# A human step shorter than this (0.1 m/s over a 0.2 s step) gives no heading.
+MIN_HUMAN_STEP = 0.02
+
+
 def _yaw(q: tuple[float, float, float, float]) -> float:
     x, y, z, w = q
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
@@ -115,6 +119,7 @@ class GuideEnv(gym.Env):
         self.human_params = HumanParams.paper() if self.cfg.human.model == "paper" else HumanParams.sample(self.cfg.human, human_rng)
         self.human = HumanModel(self.cfg.human, self.human_params, self.dt, human_rng)
         self.traction.reset()
+        self.traction.hold = self.cfg.fcd.hold
         self.load_cell = LoadCell(self.cfg.sensors, self.sensor_rng)
         self.command = np.zeros(4)
         self.t = 0.0
@@ -190,6 +195,16 @@ class GuideEnv(gym.Env):
         self.command = self.command + np.clip(target - self.command, -limits, limits)
         self.robot.command = self.command[:3]
         self.traction.command = float(self.command[3])
+
+    def set_fcd_hold(self, hold: bool) -> None:
+        """Lock (True) or release the reel, as the FCD's HOLD command does on the robot.
+
+        Controllers ask for it through a ``fcd_hold`` attribute, which the run loops forward;
+        the paper's identification manoeuvre runs with the reel held.
+        """
+        self.traction.hold = bool(hold)
+        if hold:
+            self.traction.state.reel_speed = 0.0
 
     def _fixed_point(self) -> tuple[float, float]:
         x, y, yaw = self.robot.pose()
@@ -303,7 +318,7 @@ class GuideEnv(gym.Env):
         if len(track) <= n or (len(track) - 1) % n:
             return 0.0
         step = track[-1] - track[-1 - n]
-        if np.linalg.norm(step) < M.MIN_STEP:
+        if np.linalg.norm(step) < MIN_HUMAN_STEP:
             return 0.0
         heading = math.atan2(step[1], step[0])
         d = math.atan2(math.sin(heading - self._heading), math.cos(heading - self._heading))
@@ -312,12 +327,18 @@ class GuideEnv(gym.Env):
         return d / self.cfg.human.step_T
 
     def episode_metrics(self, success: bool) -> dict[str, float]:
-        log = self._log
-        return M.episode_metrics(
-            force=np.array(log["force"]), positions=np.array(log["track"]), q=np.array(log["q"]), dt=self.dt,
-            f_max=self.cfg.reward.f_max, success=success, time_to_goal=self.t if success else float("nan"),
+        """DESIGN.md's metrics from ground truth; the heading from the walked track once per human step."""
+        log, n, dt = self._log, self.human.steps_per_decision, self.dt
+        force, q, track = np.array(log["force"]), np.array(log["q"]), np.array(log["track"])
+        return M.EpisodeMetrics(
+            F_dot_rms=M.f_dot_rms(force, dt),
+            theta_dot_rms=M.theta_dot_rms(track[::n], n * dt, q[::n], MIN_HUMAN_STEP),
+            t_over_Fmax=M.t_over_fmax(force, dt, self.cfg.reward.f_max),
+            n_state_changes=M.n_state_changes(q),
+            success=success,
+            time_to_goal=self.t if success else float("nan"),
             **self._counters,
-        )
+        ).as_dict()
 
     @property
     def episode_log(self) -> dict[str, np.ndarray]:

@@ -9,14 +9,15 @@ human's clearance, divided by its worst-case overestimate of 3 %), which keeps a
 from flooding the search; both ignore the heading. ``heuristic_weight`` > 1 inflates it
 (weighted A*): the path costs at most that factor more than the optimum, and the search,
 which otherwise expands every small heading wiggle that the turn cost makes nearly as cheap,
-is one to two orders of magnitude faster (1.2 costs ~1 % of length on the built-in routes).
+is one to two orders of magnitude faster (1.5 costs < 3 % of length on the built-in routes).
 
 A transition is accepted only if the robot can follow it. The paper assumes the human walks in
 the force direction, so the rope lies along the step heading: the fixed point is
 ``x^f = x^h + l e_theta`` and the robot centre ``x^d = x^f + d_cf e_yaw`` (the paper's
 ``x^h + l e_F + d_cf e_theta``). For some robot configuration, a rope length from
 ``rope_lengths`` and a yaw offset (robot yaw minus rope direction) from ``robot_yaw_offsets``,
-tried aligned-first: the human keeps ``r_h + d_s`` of clearance at the step's middle and end,
+tried aligned-first: the human keeps ``r_h + d_s`` of clearance along the step (clearance is
+per map cell; the step is sampled every half cell, as ``OccupancyGrid.segment_is_free`` does),
 both robot body circles keep ``r_d + d_s``, the rope keeps ``rope_margin``, and the robot can
 move from its previous pose to the new one. The paper checks that last point with a BFS over
 the grid; here the straight (x, y, yaw) interpolation between the two robot poses is sampled
@@ -41,7 +42,7 @@ from scipy.sparse import csgraph
 
 from guide_env.maps import OccupancyGrid
 
-_GEODESIC_OVERESTIMATE = 1.03  # grid paths with >= 16 neighbours exceed straight lines by < 2.7 %
+_GEODESIC_OVERESTIMATE = 1.03  # bound on how much the distance graph overestimates (see _grid_distance)
 
 
 class PlanningError(ValueError):
@@ -60,7 +61,7 @@ class PlannerParams:
     start_turn: float = math.pi
     theta_weight: float = 1.0  # m/rad; 1 is the paper's plain norm of (x, y, theta)
     heuristic: str = "geodesic"  # or "euclidean", the paper's
-    heuristic_weight: float = 1.2  # weighted A*: cost <= this x optimal; 1 is plain A*
+    heuristic_weight: float = 1.5  # weighted A*: cost <= this x optimal; 1 is plain A*
     human_radius: float = 0.3  # r_h
     safety_margin: float = 0.1  # d_s
     robot_check: bool = True  # False plans for the human alone
@@ -75,7 +76,7 @@ class PlannerParams:
     position_bin: float = 0.1  # closed-set cell size (m)
     resample_spacing: float = 0.2  # output spacing, the human step
     smooth_sigma: float = 0.3  # Gaussian smoothing (m of arc) of the output; 0 turns it off
-    max_expansions: int = 300_000
+    max_expansions: int = 60_000  # ~10 s of search on a Willow-sized map
 
     def __post_init__(self) -> None:
         positive = ("step_length", "heading_increment", "max_dtheta", "start_turn", "human_radius", "d_cf",
@@ -177,9 +178,9 @@ class _Lattice:
 
     The clearance field is padded by more than the chain's reach, so a lookup at a point
     derived from a walkable human position never needs a bounds check. Static samples (the
-    human's step, robot circles, rope) depend only on the parent heading, the turn and the
-    child's configuration and are stored as offsets; motion samples also depend on the
-    parent's configuration and are built per expansion for the few candidates that need them.
+    human's step, robot circles, rope) depend only on the child's heading and configuration and
+    are stored as offsets; motion samples also depend on the parent's pose and are built per
+    expansion for the few candidates that need them.
     """
 
     def __init__(self, grid: OccupancyGrid, p: PlannerParams) -> None:
@@ -207,24 +208,25 @@ class _Lattice:
         else:
             self.cfg_l, self.cfg_yaw = np.zeros(1), np.zeros(1)
         self._build_static()
-        # Cells a human sample may occupy; consecutive samples (half a step apart) are at most
-        # `jump` cells apart, which the distance graph's neighbourhood covers.
+        # Cells a human sample may occupy; consecutive samples are under a cell apart.
         self.walkable = self.field >= p.human_clearance
-        self.jump = int(math.ceil(0.5 * p.step_length / self.res))
-        self._geodesic: dict[tuple[int, int], np.ndarray] = {}
+        self._geodesic: dict[tuple[float, float], np.ndarray] = {}
 
     def _build_static(self) -> None:
         """Sample offsets from the parent, by child heading: (K, S, 2) in cells.
 
-        Per heading: the step's midpoint and end, both circles of every configuration, and the
-        rope along the heading out to the longest rope length (one ray serves every length).
+        Per heading: the step every half cell (as ``segment_is_free`` samples), both circles of
+        every configuration, and the rope along the heading out to the longest rope length (one
+        ray serves every length).
         """
         p, res = self.p, self.res
         ang = np.arange(self.n_head) * p.heading_increment  # relative to the start heading
         ec = np.stack([np.cos(ang), np.sin(ang)], axis=-1)[:, None, :]  # (K, 1, 2)
         child = p.step_length * ec
-        parts = [np.array([0.5, 1.0])[:, None] * child]
-        self.n_circles = self.n_rope = 0
+        n_step = int(math.ceil(p.step_length / (0.5 * res)))
+        self.n_step = n_step
+        parts = [(np.arange(1, n_step + 1) / n_step)[:, None] * child]
+        self.n_circles = 0
         if p.robot_check:
             yaw = ang[:, None] + self.cfg_yaw  # (K, C)
             axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)  # (K, C, 2)
@@ -234,8 +236,36 @@ class _Lattice:
             spacing = max(0.5 * res, p.rope_margin)
             self.rope_d = np.arange(0.0, self.cfg_l.max() + spacing, spacing)
             parts.append(child + self.rope_d[:, None] * ec)
-            self.n_circles, self.n_rope = 2 * len(self.cfg_l), len(self.rope_d)
+            self.n_circles = 2 * len(self.cfg_l)
+            self._build_motion()
         self.static_local = np.concatenate(parts, axis=1) / res
+
+    def _build_motion(self) -> None:
+        """Motion samples of a step that keeps the parent's configuration: (K, m, C, 2 n, 2) cells.
+
+        The robot pose interpolates straight in (x, y, yaw) from the parent's to the child's,
+        one sample per cell of the longest such move; offsets are from the parent's position.
+        """
+        p, res = self.p, self.res
+        inc, l, yaw_off = p.heading_increment, self.cfg_l[None, :, None], self.cfg_yaw[None, :, None]
+        th0 = np.arange(self.n_head)[:, None, None, None] * inc  # (K, 1, 1, 1)
+        dth = (self.turns * inc)[None, :, None, None]  # (1, m, 1, 1)
+        reach = p.step_length + (self.cfg_l.max() + p.d_cf + p.robot_circle_offset) * p.max_dtheta
+        n = int(math.ceil(reach / res))
+        t = (np.arange(1, n + 1) / (n + 1))[None, None, None, :]  # ends are checked statically
+
+        def pose(th: np.ndarray) -> np.ndarray:
+            e = np.stack([np.cos(th), np.sin(th)], axis=-1)
+            a = np.stack([np.cos(th + yaw_off), np.sin(th + yaw_off)], axis=-1)
+            return l[..., None] * e + p.d_cf * a  # robot centre from the human
+
+        th1 = th0 + dth
+        step = p.step_length * np.stack([np.cos(th1), np.sin(th1)], axis=-1)
+        c0, c1 = pose(th0), step + pose(th1)  # (K, m, C, 1, 2)
+        centre = c0 + t[..., None] * (c1 - c0)
+        yaw = th0 + yaw_off + t * dth
+        arm = p.robot_circle_offset * np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
+        self.motion_local = np.concatenate([centre + arm, centre - arm], axis=-2) / res
 
     def lookup(self, pts: np.ndarray) -> np.ndarray:
         """Clearance at points in padded-grid cell units (always >= 0 here, so truncation floors)."""
@@ -252,24 +282,25 @@ class _Lattice:
         distance is finite exactly where a chain of lattice samples can reach the goal region:
         the fast failure and the heuristic in one Dijkstra, cached per goal cell for replanning.
         """
-        gx, gy = (int(v) for v in self.to_cell(goal))
-        if (gx, gy) not in self._geodesic:
+        key = (round(float(goal[0]), 4), round(float(goal[1]), 4))
+        if key not in self._geodesic:
             if len(self._geodesic) > 8:
                 self._geodesic.clear()
+            gx, gy = (int(v) for v in self.to_cell(goal))
             r = int(math.ceil(self.p.tolerance / self.res))
             iy, ix = np.mgrid[gy - r:gy + r + 1, gx - r:gx + r + 1]
             centre = (np.stack([ix, iy], axis=-1) + 0.5 - self.to_cell(goal)) * self.res
             near = (np.hypot(centre[..., 0], centre[..., 1]) <= self.p.tolerance) & self.walkable[iy, ix]
             sources = (iy * self.fw + ix)[near]
-            self._geodesic[(gx, gy)] = _grid_distance(self.walkable, sources, self.res, self.jump)
-        return self._geodesic[(gx, gy)]
+            self._geodesic[key] = _grid_distance(self.walkable, sources, self.res)
+        return self._geodesic[key]
 
 
-def _grid_distance(mask: np.ndarray, sources: np.ndarray, res: float, reach: int) -> np.ndarray:
+def _grid_distance(mask: np.ndarray, sources: np.ndarray, res: float, reach: int = 2) -> np.ndarray:
     """Dijkstra distance (m) over the True cells of mask from the nearest source cell.
 
-    Neighbours are all cells up to ``reach`` cells away in x and y, so a chain of lattice
-    samples (which may skip a cell) is always a path of this graph.
+    Neighbours are all cells up to ``reach`` cells away in x and y (with 2: the 5 x 5 block,
+    knight moves included, so grid paths exceed straight lines by < 2.7 %).
     """
     h, w = mask.shape
     ids = np.full(mask.shape, -1, dtype=np.int64)
@@ -345,33 +376,38 @@ def _static_ok(lat: _Lattice, off: np.ndarray, u: np.ndarray, kcs: np.ndarray) -
     """ok[i, c]: the step to heading kcs[i] with configuration c keeps every static clearance."""
     p = lat.p
     vals = lat.lookup(u + off[kcs])  # (m, S)
-    human = (vals[:, :2] >= p.human_clearance).all(axis=1)
+    ns, nc = lat.n_step, lat.n_circles // 2
+    human = (vals[:, :ns] >= p.human_clearance).all(axis=1)
     if not p.robot_check:
         return human[:, None]
-    nc = lat.n_circles // 2
-    circ = vals[:, 2:2 + 2 * nc] >= p.robot_clearance
-    bad = vals[:, 2 + 2 * nc:] < max(p.rope_margin, 1e-9)
+    circ = vals[:, ns:ns + 2 * nc] >= p.robot_clearance
+    bad = vals[:, ns + 2 * nc:] < max(p.rope_margin, 1e-9)
     # The rope is clear out to the first bad sample along the heading.
     free = np.where(bad.any(axis=1), lat.rope_d[np.argmax(bad, axis=1)], np.inf)
     return human[:, None] & circ[:, :nc] & circ[:, nc:] & (lat.cfg_l[None, :] < free[:, None])
 
 
-def _successors(lat: _Lattice, off: np.ndarray, robot_off: np.ndarray, robot_yaw: np.ndarray,
-                steps: np.ndarray, u: np.ndarray, k: int, kcs: np.ndarray,
+def _successors(lat: _Lattice, off: np.ndarray, motion: np.ndarray | None, robot_off: np.ndarray,
+                robot_yaw: np.ndarray, steps: np.ndarray, u: np.ndarray, k: int, kcs: np.ndarray,
                 parent_cfg: int | None) -> list[tuple[int, int]]:
     """(child heading, robot configuration) of each feasible step from cell u, heading k.
 
-    ``kcs`` are the candidate child headings. The motion test runs for the first statically
-    feasible configuration of each heading, then once more for every remaining one where that
-    failed. ``parent_cfg`` None: the start, which has no previous robot pose.
+    ``kcs`` are the candidate child headings (``(k + turns) % K``, except at the start, where
+    ``parent_cfg`` is None and no previous robot pose exists). A step keeps the parent's
+    configuration where it can (its motion samples are precomputed); elsewhere the motion test
+    runs, per expansion, for the first statically feasible configuration of each heading in
+    preference order, then for every remaining one where that failed.
     """
     ok = _static_ok(lat, off, u, kcs)
-    if parent_cfg is None or not lat.p.robot_check:
+    if parent_cfg is None or motion is None:
         return [(int(kcs[d]), int(np.argmax(ok[d]))) for d in np.flatnonzero(ok.any(axis=1))]
+    keep = ok[:, parent_cfg] & (lat.lookup(u + motion[k, :, parent_cfg]) >= lat.p.robot_clearance).all(axis=1)
+    chosen = {int(d): parent_cfg for d in np.flatnonzero(keep)}
+    ok[keep] = False
+    ok[:, parent_cfg] = False
     c0 = u + robot_off[k, parent_cfg]
     yaw0 = robot_yaw[k, parent_cfg]
     arm = lat.p.robot_circle_offset / lat.res
-    chosen: dict[int, int] = {}
     for first in (True, False):
         live = np.flatnonzero(ok.any(axis=1))
         if not len(live):
@@ -401,8 +437,12 @@ def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray, dist: np.ndarray 
     inc, L, tol, res = p.heading_increment, p.step_length, p.tolerance, lat.res
     theta0 = float(start[2])
     c, s = math.cos(theta0), math.sin(theta0)
-    o = lat.static_local
-    off = np.stack([c * o[..., 0] - s * o[..., 1], s * o[..., 0] + c * o[..., 1]], axis=-1)
+
+    def rotate(o: np.ndarray) -> np.ndarray:
+        return np.stack([c * o[..., 0] - s * o[..., 1], s * o[..., 0] + c * o[..., 1]], axis=-1)
+
+    off = rotate(lat.static_local)
+    motion = rotate(lat.motion_local) if p.robot_check else None
     heading = theta0 + np.arange(lat.n_head) * inc
     e = np.stack([np.cos(heading), np.sin(heading)], axis=-1)  # (K, 2)
     steps = L / res * e
@@ -450,15 +490,18 @@ def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray, dist: np.ndarray 
         u = np.array([(x - ox) / res, (y - oy) / res])
         g = gs[i]
         kcs = (k + lat.turns) % n_head if i else lat.start_turns
-        for kc, cfg in _successors(lat, off, robot_off, robot_yaw, steps, u, k, kcs, cfgs[i] if i else None):
+        for kc, cfg in _successors(lat, off, motion, robot_off, robot_yaw, steps, u, k, kcs, cfgs[i] if i else None):
             nx, ny = x + L * cos_t[kc], y + L * sin_t[kc]
             cbx, cby = int((nx - ox) / pb), int((ny - oy) / pb)
             ng = g + lat.step_cost[(kc - k) % n_head]
             if closed[cby, cbx, kc] or ng >= best_g[cby, cbx, kc]:
                 continue
+            hn = h(nx, ny)
+            if hn == math.inf:  # cut off from the goal region: a dead end
+                continue
             best_g[cby, cbx, kc] = ng
             xs.append(nx), ys.append(ny), ks.append(kc), cfgs.append(cfg), parents.append(i), gs.append(ng)
-            heapq.heappush(heap, (ng + h(nx, ny), -ng, len(xs) - 1))
+            heapq.heappush(heap, (ng + hn, -ng, len(xs) - 1))
     why = (f"search stopped after {p.max_expansions} expansions (raise PlannerParams.max_expansions)"
            if heap else "every walkable route has a bend too tight for the robot and rope to follow")
     raise PlanningError(f"no reference path from ({start[0]:.2f}, {start[1]:.2f}) to ({gx:.2f}, {gy:.2f}): {why}")

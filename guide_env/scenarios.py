@@ -177,13 +177,21 @@ def write_builtins(directory: Path = SCENARIO_DIR) -> None:
 
 
 def random_office(seed: int) -> Scenario:
-    """A seeded office: rooms on both sides of a corridor, doors 0.9-1.3 m, clutter in rooms."""
+    """A seeded office: rooms on both sides of a corridor, doors 0.9-1.3 m, clutter in rooms.
+
+    Draws are repeated (deterministically) until the A* with its robot-feasibility check finds
+    a route for the whole chain, so every seed is a feasible episode.
+    """
+    from guide_env.planning import PlanningError, plan_reference_path
+
     rng = np.random.default_rng([seed, 0x0FF1CE])
     for _ in range(20):
         sc = _draw_office(rng, seed)
         try:
-            return check_scenario(sc)
-        except MapError:
+            check_scenario(sc)
+            plan_reference_path(sc.grid, sc.human_start, sc.goal)
+            return sc
+        except (MapError, PlanningError):
             continue
     raise MapError(f"random_office({seed}) drew no feasible office in 20 tries")
 

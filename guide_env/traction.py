@@ -9,6 +9,7 @@ In ``fcd`` mode a PI force loop drives the reel at ``loop_hz`` with speed and tr
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from guide_env.config import FcdConfig, RopeConfig
@@ -53,6 +54,9 @@ class Traction:
         self.command = 0.0
         self.state = TractionState(rope.string_length)
         self._tick = 0
+        # An external FCD that owns the reel (deploy's hardware-in-the-loop): called at the loop
+        # rate with (true tension N, loop period s), returns the string length; replaces the PI loop.
+        self.external: Callable[[float, float], float] | None = None
 
     def reset(self, string_length: float | None = None) -> None:
         s = self.rope.string_length if string_length is None else string_length
@@ -72,7 +76,9 @@ class Traction:
         st.tension = rope_tension(distance, distance_rate, st.string_length, self.K, self.rope.L0, self.damping)
         if self._tick % self.loop_every == 0:
             st.measured = measure(st.tension)
-            if self.reel_active:
+            if self.external is not None:
+                st.string_length = self.external(st.tension, self.loop_every * self.dt)
+            elif self.reel_active:
                 self._force_loop(st.measured)
         self._tick += 1
         if self.reel_active and st.reel_speed != 0.0:

@@ -106,6 +106,9 @@ def test_willow_loads_and_blocks_a_ray_cast_into_a_wall(willow_yaml):
             grid_hit = steps[np.argmax(blocked)]
             hit = pb.rayTest([*start, 0.3], [*(start + 20 * d), 0.3], physicsClientId=client)[0]
             assert hit[0] in bodies, f"ray at {angle:.2f} rad passed through a wall"
-            assert abs(hit[2] * 20 - grid_hit) < 0.15
+            # Solid: never beyond the first wall cell; and what it hits is a wall (a ray may clip
+            # the corner of a cell that the 2 cm march steps over).
+            assert hit[2] * 20 <= grid_hit + 0.15
+            assert g.clearance(start + (hit[2] * 20 - 0.01) * d) <= 0.1
     finally:
         pb.disconnect(client)

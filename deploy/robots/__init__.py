@@ -15,6 +15,7 @@ __all__ = ["ROBOTS", "Robot", "RobotError", "RobotState", "make_robot"]
 ROBOTS: dict[str, str] = {
     "laikago": "deploy.robots.laikago:LaikagoRobot",
     "go1": "deploy.robots.go1:Go1Robot",
+    "sim": "deploy.robots.sim:SimRobot",
 }
 
 

@@ -1,0 +1,431 @@
+"""The paper's two-stage MPC behind the guide_env controller protocol.
+
+Per episode: an optional identification manoeuvre (reel held, the robot accelerates along the
+reference path, alpha and beta fitted from the load cell and the UKF), then guidance: stage 1
+(HumanMotionPlanner) at 5 Hz, warm-started, planning forces and robot poses along the
+reference path; stage 2 (RobotMPC) at every control step (20 Hz) tracking the plan's robot
+poses. The FCD is commanded the planned force magnitude of the next control step.
+
+Uses only what a real robot has: the map and reference path from ScenarioInfo, the robot's
+documented configuration (rope, reel, limits), and the observation (localization, UKF human
+estimate, load cell). With a fixed string (``elastic``, ``inelastic``) the same planning runs
+with the rope's length tied to the force (F = K (l - s - L0): l bounded to
+[s + L0 + F_min/K, s + L0 + F_max/K] and a large w_l makes K dl = dF); F_cmd is still sent
+and the env ignores it.
+
+Failures never raise: a failed plan keeps the previous one (it is time-indexed, so it shifts
+by itself); after ``max_planner_failures`` in a row, or when the kept plan runs out, the robot
+stops and the commanded force eases down until a plan succeeds again. A failed robot MPC
+solve reuses the previous solution's next input, then stops.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.signal import butter, filtfilt
+from scipy.spatial import cKDTree
+
+from guide_env.controller import ActionScale, ScenarioInfo
+from guide_env.planning import PlannerParams, PlanningError, plan_reference_path
+
+from .human_planner import HumanMotionPlanner, HumanPlan
+from .identification import identify_alpha_beta
+from .params import HumanPlannerParams, MPCConfig, RobotMPCParams, load_mpc_config
+from .robot_mpc import RobotMPC, body_circles
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "mpc.yaml"
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Closed-loop settings of the MPC controller (SI units)."""
+
+    plan_every: int = 4  # control steps per stage-1 plan (20 Hz / 4 = 5 Hz)
+    ref_force: float = 22.0  # N: the reference path's speed is alpha*ref_force + beta ...
+    ref_speed: tuple[float, float] = (0.25, 0.7)  # ... clipped to this range (m/s)
+    goal_extension: float = 0.3  # reference continued past the path's end (m), straight
+    replan_deviation: float = 0.5  # human this far from the path: replan it (m)
+    replan_interval: float = 2.0  # at most one replan per this many seconds
+    max_planner_failures: int = 3  # failed plans in a row before the safe stop
+    max_robot_failures: int = 3  # failed robot solves in a row before the safe stop
+    stop_force_rate: float = 10.0  # N/s, how fast the force eases down in the safe stop
+    plan_obstacle_radius: float = 5.0  # map points within this of the human or robot go to stage 1
+    robot_obstacle_radius: float = 1.5  # ... of the robot go to stage 2
+    reel_margin: float = 0.03  # m kept from the reel's travel limits by the planned rope lengths
+    fixed_rope_w_l: float = 1.0  # 1/N^2: w_l with a fixed string, ties K dl to dF
+    # identification manoeuvre (the profile's accel / v_hold / filter are configs/mpc.yaml's)
+    identify: bool = True
+    alpha: float = 0.019  # prior alpha, beta: used when identification is off or fails
+    beta: float = 0.008
+    id_force_cap: float = 30.0  # N: stop accelerating once the measured force passes this
+    id_hold_time: float = 3.0  # s at constant speed (or capped force) after the ramp
+    id_max_time: float = 12.0  # s, the manoeuvre ends at the latest here
+    id_alpha_range: tuple[float, float] = (0.004, 0.06)  # a fit outside these is rejected (prior kept)
+    id_beta_range: tuple[float, float] = (-0.15, 0.15)
+    id_max_lag: float = 0.6  # s: force-to-speed lags searched (reaction delay, filter lag)
+    id_turn_limit: float = math.radians(25.0)  # path heading change ahead that ends the manoeuvre
+    id_gain: float = 1.5  # lateral / heading gains of the path following during the manoeuvre
+    id_yaw_gain: float = 2.0
+
+
+_PLANNERS: dict[HumanPlannerParams, HumanMotionPlanner] = {}
+_ROBOTS: dict[RobotMPCParams, RobotMPC] = {}
+
+
+def _planner(p: HumanPlannerParams) -> HumanMotionPlanner:
+    """One NLP per parameter set and process (building costs ~1 s; episodes reuse it)."""
+    if p not in _PLANNERS:
+        _PLANNERS[p] = HumanMotionPlanner(p)
+    planner = _PLANNERS[p]
+    planner.reset()
+    return planner
+
+
+def _robot_mpc(p: RobotMPCParams) -> RobotMPC:
+    if p not in _ROBOTS:
+        _ROBOTS[p] = RobotMPC(p)
+    mpc = _ROBOTS[p]
+    mpc.reset()
+    return mpc
+
+
+class MPCController:
+    """Two-stage MPC guide controller; ``fcd_hold`` and ``stats`` are read by the run loops."""
+
+    name = "mpc"
+
+    def __init__(self, config: MPCConfig | str | Path | None = None, params: ControllerParams | None = None) -> None:
+        if config is None or isinstance(config, (str, Path)):
+            config = load_mpc_config(config or DEFAULT_CONFIG)
+        self.config = config
+        self.params = params or ControllerParams()
+        self.fcd_hold = False
+        self.stats: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, info: ScenarioInfo) -> None:
+        cfg, p = info.config, self.params
+        self.info, self.dt = info, float(info.dt)
+        self.scale = ActionScale.from_config(cfg)
+        self.mode = cfg.traction
+        self.d_cf = cfg.robot.d_cf
+        self.planner = _planner(self._planner_params(cfg))
+        self.robot = _robot_mpc(self.config.robot)
+        self.hp, self.rp = self.planner.params, self.robot.params
+        self.grid, self.goal = info.grid, np.asarray(info.goal, dtype=float)
+        self.points = info.grid.boundary_points
+        self.tree = cKDTree(self.points) if len(self.points) else None
+        self.path = info.reference_path
+        self.s_h = 0.0
+        self.alpha, self.beta = p.alpha, p.beta
+        self.step = 0
+        self.plan: HumanPlan | None = None
+        self.t_plan = 0.0
+        self.planner_fail_run = 0
+        self.robot_fail_run = 0
+        self.robot_u: np.ndarray | None = None  # last successful stage-2 inputs (M, 3)
+        self.robot_u_age = 0
+        self.stopping = False
+        self.F_cmd = 0.0
+        self.last_replan_t = -np.inf
+        self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction", "human", "q")}
+        self.timing: dict[str, list[float]] = {"planner": [], "robot": []}
+        self.identifying = p.identify
+        self.fcd_hold = p.identify
+        self.id_log: dict[str, list[float]] = {"t": [], "force": [], "v": []}
+        self.id_speed = 0.0
+        self.id_hold_from: float | None = None
+        self.id_force_avg = 0.0
+        self.stats = {
+            "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
+            "safe_stops": 0, "planned_restarts": 0, "plans_rejected": 0, "safe_stop_steps": 0, "path_replans": 0, "path_replan_failures": 0,
+            "identification_end_t": 0.0, "identified_alpha": float("nan"), "identified_beta": float("nan"),
+            "identification_failed": False, "identification_lag": float("nan"),
+        }
+
+    def _planner_params(self, cfg) -> HumanPlannerParams:
+        hp = self.config.human
+        if cfg.traction == "fcd":
+            # l = s + L0 + F/K with the reel's travel s in [s_min, s_max] for every planned F
+            # (a margin keeps the reel off its stops): the yaml's 0.9..1.6 m asks the reel for more
+            m, rope, fcd = self.params.reel_margin, cfg.rope, cfg.fcd
+            l_min = max(hp.l_min, fcd.s_min + m + rope.L0 + hp.F_max / rope.K)
+            l_max = min(hp.l_max, fcd.s_max - m + rope.L0 + hp.F_min / rope.K)
+            return dataclasses.replace(hp, K=rope.K, l_min=l_min, l_max=max(l_max, l_min + 0.05))
+        K = cfg.rope.inelastic_K if cfg.traction == "inelastic" else cfg.rope.K
+        L = cfg.rope.string_length + cfg.rope.L0
+        return dataclasses.replace(hp, K=K, l_min=L + hp.F_min / K, l_max=L + hp.F_max / K, w_l=self.params.fixed_rope_w_l)
+
+    # -------------------------------------------------------------------- act
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        t = self.step * self.dt
+        self.step += 1
+        pose = np.asarray(observation["robot_pose"], dtype=float)
+        human = np.asarray(observation["human_world"], dtype=float)
+        force = float(observation["force"][0])
+        if self.identifying:
+            command = self._identify_step(t, pose, human, force, observation)
+            if command is not None:
+                return self.scale.to_action(command)
+        return self.scale.to_action(self._guide_step(t, pose, human, force, observation))
+
+    # ---------------------------------------------------------- identification
+    def _identify_step(self, t: float, pose: np.ndarray, human: np.ndarray, force: float,
+                       obs: dict[str, np.ndarray]) -> np.ndarray | None:
+        """One step of the manoeuvre; None when it has just ended (guidance takes this step)."""
+        p, ip = self.params, self.config.identification
+        # speed of the human along the rope, from the UKF's velocity (both in the robot frame)
+        rel = np.asarray(obs["human_position"], dtype=float)
+        rope = np.array([-self.d_cf, 0.0]) - rel
+        v_along = float(np.asarray(obs["human_velocity"], dtype=float) @ rope / max(np.linalg.norm(rope), 1e-6))
+        self.id_log["t"].append(t)
+        self.id_log["force"].append(force)
+        self.id_log["v"].append(v_along)
+        self.s_h = self.path.project(human, hint_s=self.s_h)
+        s_robot = self.path.project(pose[:2], hint_s=self.s_h + 1.4)
+        self.id_force_avg += (force - self.id_force_avg) * self.dt / 1.0  # ~1 s mean: the rope oscillates
+        if self.id_speed < ip.v_hold and self.id_force_avg < p.id_force_cap:
+            self.id_speed = min(self.id_speed + ip.accel * self.dt, ip.v_hold)
+        elif self.id_hold_from is None:
+            self.id_hold_from = t
+        done = (
+            t >= p.id_max_time
+            or (self.id_hold_from is not None and t - self.id_hold_from >= p.id_hold_time)
+            or self._turn_ahead(s_robot, self.id_speed)
+        )
+        if done:
+            self._finish_identification(t)
+            return None
+        # follow the path: heading to a point ahead, lateral offset corrected by vy
+        aim = _extend(self.path, s_robot + 0.6) - pose[:2]
+        heading = math.atan2(aim[1], aim[0])
+        near = _extend(self.path, s_robot) - pose[:2]
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        lateral = -s * near[0] + c * near[1]
+        yaw_err = math.atan2(math.sin(heading - pose[2]), math.cos(heading - pose[2]))
+        r = self.rp
+        vy = float(np.clip(p.id_gain * lateral, -r.vy_max, r.vy_max))
+        w = float(np.clip(p.id_yaw_gain * yaw_err, -r.omega_max, r.omega_max))
+        # the reel is held: command the measured force so that releasing it is smooth
+        self.F_cmd = force
+        return np.array([self.id_speed, vy, w, force])
+
+    def _turn_ahead(self, s_robot: float, speed: float) -> bool:
+        """The path turns within the robot's stopping distance plus a margin."""
+        ahead = speed**2 / (2 * self.config.identification.accel) + 1.0
+        s = np.linspace(s_robot, s_robot + ahead, 6)
+        pts = np.array([_extend(self.path, v) for v in s])
+        d = np.diff(pts, axis=0)
+        h = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+        return bool(np.ptp(h) > self.params.id_turn_limit) or s_robot + ahead > self.path.length + 1.5
+
+    def _finish_identification(self, t: float) -> None:
+        p = self.params
+        self.identifying = False
+        self.fcd_hold = False
+        self.stats["identification_end_t"] = t
+        tt = np.asarray(self.id_log["t"])
+        F = np.asarray(self.id_log["force"])
+        v = np.asarray(self.id_log["v"])
+        # v(t) = alpha F(t - lag) + beta: the person reacts after a delay (reaction, felt force,
+        # step, estimator); the lag is where the filtered force and speed correlate best
+        best = None
+        if len(tt) > 40:
+            ip = self.config.identification
+            b, a = butter(ip.filter_order, ip.cutoff_hz * 2 * self.dt)
+            F_f, v_f = filtfilt(b, a, F), filtfilt(b, a, v)
+            lags = range(int(round(p.id_max_lag / self.dt)) + 1)
+            corr = [np.corrcoef(F_f[: len(F) - k], v_f[k:])[0, 1] for k in lags]
+            lag = int(np.nanargmax(corr))
+            try:
+                best = identify_alpha_beta(tt[lag:], F[: len(F) - lag], v[lag:], params=ip), lag * self.dt
+            except ValueError:
+                best = None
+        ok = best is not None and p.id_alpha_range[0] <= best[0][0] <= p.id_alpha_range[1] \
+            and p.id_beta_range[0] <= best[0][1] <= p.id_beta_range[1]
+        if not ok:
+            self.stats["identification_failed"] = True
+            return
+        (alpha, beta, _), lag = best
+        self.alpha, self.beta = alpha, beta
+        self.stats.update(identified_alpha=alpha, identified_beta=beta, identification_lag=lag)
+
+    # ---------------------------------------------------------------- guidance
+    def _guide_step(self, t: float, pose: np.ndarray, human: np.ndarray, force: float,
+                    obs: dict[str, np.ndarray]) -> np.ndarray:
+        p = self.params
+        q = int(round(float(obs["human_walking"][0])))
+        self.s_h = self.path.project(human, hint_s=self.s_h)
+        if np.linalg.norm(self.path.point_at(self.s_h) - human) > p.replan_deviation:
+            self._replan_path(t, human, pose)
+        if self.plan is None or self.planner_fail_run or (self.step - 1) % p.plan_every == 0:
+            self._plan(t, pose, human, force, q)
+        if self.plan is not None and not self.stopping:
+            t0 = t - self.t_plan
+            if t0 > self.plan.horizon_s - self.rp.M * self.rp.T:  # the kept plan has run out
+                self._enter_stop()
+            else:
+                u = self._track(t0, pose, q)
+                if u is not None:
+                    self.F_cmd = self._planned_force(t0 + self.dt)
+                    return np.array([*u, self.F_cmd])
+        if self.plan is None or self.stopping:
+            self._enter_stop()
+        self.stats["safe_stop_steps"] += 1
+        self.F_cmd = max(0.0, self.F_cmd - p.stop_force_rate * self.dt)
+        return np.array([0.0, 0.0, 0.0, self.F_cmd])
+
+    def _enter_stop(self) -> None:
+        if not self.stopping:
+            self.stats["safe_stops"] += 1
+        self.stopping = True
+        self.robot_u = None
+
+    def _plan(self, t: float, pose: np.ndarray, human: np.ndarray, force: float, q: int) -> None:
+        ref = self._reference(self.s_h)
+        try:
+            plan = self.planner.plan(human, pose[:2], pose[2], max(force, 0.0), q, ref,
+                                     self._points_near([human, pose[:2]], self.params.plan_obstacle_radius),
+                                     self.alpha, self.beta, target=ref[-1])
+            ok = plan.success and self._plan_clear(plan)
+            if plan.success and not ok:
+                self.stats["plans_rejected"] += 1
+                self.planner.reset()  # do not warm-start the next plan from this one
+        except (ValueError, RuntimeError):  # e.g. the estimate puts the human on the fixed point
+            plan, ok = None, False
+        if plan is not None:
+            self.timing["planner"].append(plan.solve_time_s)
+        if not ok:
+            self._count("planner_failures")
+            self.planner_fail_run += 1
+            if self.planner_fail_run >= self.params.max_planner_failures:
+                self._enter_stop()
+                self.planner.reset()
+            return
+        self.stats["plans"] += 1
+        if np.any(plan.q[1:] == 0) and np.any(plan.q[1:] == 1) and plan.q[1:].argmin() < plan.q[1:].argmax():
+            self.stats["planned_restarts"] += 1  # stands, then walks on within the horizon
+        self.planner_fail_run = 0
+        self.stopping = False
+        self.plan, self.t_plan = plan, t
+        Fm = np.linalg.norm(plan.F, axis=1)
+        self.planned["t"].append(t + self.hp.T)
+        self.planned["force"].append(float(Fm[1]))
+        self.planned["direction"].append(float(math.atan2(plan.e_F[1, 1], plan.e_F[1, 0])))
+        self.planned["human"].append(plan.xh[1].copy())
+        self.planned["q"].append(int(plan.q[1]))
+
+    def _plan_clear(self, plan: HumanPlan) -> bool:
+        """The plan keeps the human and the robot's circles clear of the whole map.
+
+        Stage 1 sees only n_obstacles points near its warm start; at a bend a plan can swing
+        the robot through a wall it did not see. Checked on the map's clearance field, with
+        half the safety margin as tolerance (the NLP keeps the full one from the points it saw).
+        """
+        g = self.hp.geometry
+        slack = 0.5 * g.d_s
+        if np.any(self.grid.clearance(plan.xh[1:]) < g.r_h + g.d_s - slack):
+            return False
+        circles = body_circles(plan.xd[1:], plan.theta[1:], g).reshape(-1, 2)
+        return bool(np.all(self.grid.clearance(circles) >= g.r_d + g.d_s - slack))
+
+    def _track(self, t0: float, pose: np.ndarray, q: int) -> np.ndarray | None:
+        """Stage 2; None when it fails too often (the caller stops)."""
+        ref = self.plan.robot_reference(t0, self.rp.M, self.rp.T)
+        walking = bool(self.plan.q[min(int(t0 / self.hp.T), self.hp.N)]) or bool(q)
+        try:
+            rp = self.robot.solve(pose, ref, self._points_near([pose[:2]], self.params.robot_obstacle_radius), walking)
+            self.timing["robot"].append(rp.solve_time_s)
+            ok = rp.success
+        except (ValueError, RuntimeError):
+            ok = False
+        if ok:
+            self.robot_fail_run = 0
+            self.robot_u, self.robot_u_age = rp.u, 0
+            return rp.u[0]
+        self._count("robot_failures")
+        self.robot_fail_run += 1
+        self.robot_u_age += 1
+        if self.robot_u is None or self.robot_fail_run >= self.params.max_robot_failures or self.robot_u_age >= len(self.robot_u):
+            self.robot_fail_run = 0
+            self.robot.reset()
+            self._enter_stop()
+            return None
+        return self.robot_u[self.robot_u_age]
+
+    def _count(self, key: str) -> None:
+        self.stats[key] += 1
+        self.stats["solver_failures"] += 1
+
+    def _planned_force(self, t0: float) -> float:
+        plan = self.plan
+        t_plan = np.arange(len(plan.F)) * self.hp.T
+        return float(np.interp(t0, t_plan, np.linalg.norm(plan.F, axis=1)))
+
+    def _reference(self, s_h: float) -> np.ndarray:
+        """x^h*_k, k = 0..N: the path ahead of the human at the reference speed."""
+        p, hp = self.params, self.hp
+        speed = float(np.clip(self.alpha * p.ref_force + self.beta, *p.ref_speed))
+        s = np.minimum(s_h + speed * hp.T * np.arange(hp.N + 1), self.path.length + p.goal_extension)
+        return np.array([_extend(self.path, v) for v in s])
+
+    def _points_near(self, centres: list[np.ndarray], radius: float) -> np.ndarray:
+        if self.tree is None:
+            return np.zeros((0, 2))
+        idx = set()
+        for c in centres:
+            idx.update(self.tree.query_ball_point(np.asarray(c, dtype=float), radius))
+        return self.points[sorted(idx)]
+
+    def _replan_path(self, t: float, human: np.ndarray, pose: np.ndarray) -> None:
+        if t - self.last_replan_t < self.params.replan_interval:
+            return
+        self.last_replan_t = t
+        fx, fy = pose[0] - self.d_cf * math.cos(pose[2]), pose[1] - self.d_cf * math.sin(pose[2])
+        heading = math.atan2(fy - human[1], fx - human[0])  # the human faces the pull
+        try:
+            self.path = plan_reference_path(self.grid, (human[0], human[1], heading), self.goal, self._path_params())
+        except PlanningError:
+            self.stats["path_replan_failures"] += 1
+            return
+        self.s_h = 0.0
+        self.stats["path_replans"] += 1
+
+    def _path_params(self) -> PlannerParams:
+        cfg = self.info.config
+        p, r = cfg.planner, cfg.robot
+        return PlannerParams(
+            step_length=p.step_length, heading_increment=math.radians(p.heading_increment_deg),
+            max_dtheta=math.radians(p.max_dtheta_deg), human_radius=cfg.human.radius,
+            safety_margin=p.safety_margin, d_cf=r.d_cf, robot_circle_radius=r.body_circle_radius,
+            robot_circle_offset=r.body_circle_offset,
+        )
+
+    # ----------------------------------------------------------------- outputs
+    def planned_series(self) -> dict[str, np.ndarray] | None:
+        """The first planned step of each stage-1 plan: time, force magnitude (N), direction
+        (rad, world), predicted human position (n, 2) and state; None before any plan."""
+        if len(self.planned["t"]) < 2:
+            return None
+        out = {k: np.asarray(v, dtype=float) for k, v in self.planned.items()}
+        out["human"] = out["human"].reshape(-1, 2)
+        return out
+
+    def solve_times(self) -> dict[str, np.ndarray]:
+        """Wall times (s) of every stage-1 and stage-2 solve of the episode (bench/mpc_timing.py)."""
+        return {k: np.asarray(v) for k, v in self.timing.items()}
+
+
+def _extend(path, s: float) -> np.ndarray:
+    """The path point at arc length s, continued straight past its end (agents.baselines.extend_path;
+    mpc_baseline may not import agents)."""
+    if s <= path.length:
+        return np.asarray(path.point_at(s), dtype=float)
+    heading = float(path.points[-1, 2])
+    return np.asarray(path.point_at(path.length), dtype=float) + (s - path.length) * np.array([math.cos(heading), math.sin(heading)])

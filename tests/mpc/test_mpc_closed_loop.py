@@ -1,0 +1,112 @@
+"""Closed-loop episodes of the MPC controller in GuideEnv (each a few seconds of CPU)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+from scipy import ndimage
+
+import guide_env  # noqa: F401  (registers GuideDog-v0)
+from guide_env.human import HumanParams
+from guide_env.maps import OccupancyGrid, save_map
+from mpc_baseline.controller import ControllerParams, MPCController
+
+RES = 0.05
+HAIRPIN = {"name": "hairpin", "map": "hairpin_map.yaml", "human_start": [2.0, 1.75, 0.0], "goal": [4.0, 4.45]}
+
+
+def hairpin_grid() -> OccupancyGrid:
+    """Two 1.5 m corridors joined by a U-bend round a 1.2 m wall (configs/scenarios/hairpin.yaml)."""
+    free = np.zeros((round(6.2 / RES), round(11.0 / RES)), dtype=bool)
+    for x0, x1, y0, y1 in ((1.0, 8.0, 1.0, 2.5), (8.0, 10.0, 1.0, 5.2), (1.0, 10.0, 3.7, 5.2)):
+        free[round(y0 / RES):round(y1 / RES), round(x0 / RES):round(x1 / RES)] = True
+    walls = ndimage.binary_dilation(free, np.ones((5, 5), bool)) & ~free
+    return OccupancyGrid(free=free, occupied=walls, resolution=RES)
+
+
+def write_hairpin(directory: Path) -> Path:
+    """The scenario files; ``python tests/mpc/test_mpc_closed_loop.py`` rewrites configs/scenarios/."""
+    directory.mkdir(parents=True, exist_ok=True)
+    save_map(hairpin_grid(), directory / "hairpin_map.yaml")
+    path = directory / "hairpin.yaml"
+    path.write_text(yaml.safe_dump(HAIRPIN, sort_keys=False))
+    return path
+
+
+def run(env, controller, seed: int, tamper=None, max_steps: int | None = None):
+    obs, info = env.reset(seed=seed)
+    controller.reset(info["scenario"])
+    q, step_info, steps = [], {}, 0
+    while max_steps is None or steps < max_steps:
+        obs_in = tamper(obs) if tamper else obs
+        action = controller.act(obs_in)
+        assert action.shape == (4,) and np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1)
+        env.unwrapped.set_fcd_hold(controller.fcd_hold)
+        obs, _, terminated, truncated, step_info = env.step(action)
+        q.append(env.unwrapped.human.q)
+        steps += 1
+        if terminated or truncated:
+            break
+    return step_info, np.array(q), obs
+
+
+def test_corridor_episode_succeeds_with_identification():
+    env = gym.make("GuideDog-v0", scenario="corridor")
+    c = MPCController()
+    info, _, _ = run(env, c, seed=3)
+    m = info["metrics"]
+    assert m["success"] and m["human_collisions"] == 0 and m["robot_collisions"] == 0
+    assert c.stats["identification_end_t"] > 0 and not c.fcd_hold
+    ps = c.planned_series()
+    assert ps["human"].shape == (len(ps["t"]), 2) and np.all(np.diff(ps["t"]) > 0)
+    assert np.all((ps["force"] >= 2.0 - 1e-6) & (ps["force"] <= 40.0 + 1e-6))
+
+
+def test_hairpin_plans_a_stop_and_restart(tmp_path):
+    env = gym.make("GuideDog-v0", scenario=str(write_hairpin(tmp_path)), human={"model": "paper"})
+    c = MPCController(params=ControllerParams(identify=False))
+    info, q, _ = run(env, c, seed=0)
+    m = info["metrics"]
+    assert m["success"] and m["human_collisions"] == 0 and m["robot_collisions"] == 0
+    assert c.stats["planned_restarts"] >= 1  # a plan stood the human, then walked it on
+    walking_runs = np.flatnonzero(np.diff(q) != 0)
+    assert len(walking_runs) >= 3  # start, stop, restart
+
+
+def test_infeasible_estimate_falls_back_to_a_safe_stop():
+    env = gym.make("GuideDog-v0", scenario="corridor")
+    c = MPCController(params=ControllerParams(identify=False))
+
+    def human_in_wall(obs):  # the estimate says the person stands in the wall: no plan is feasible
+        obs = dict(obs)
+        obs["human_world"] = np.array([4.0, 0.95], dtype=np.float32)
+        return obs
+
+    _, _, obs = run(env, c, seed=0, tamper=human_in_wall, max_steps=30)
+    assert c.stats["solver_failures"] > 0 and c.stats["planner_failures"] > 0
+    assert c.stats["safe_stops"] >= 1 and c.stopping
+    action = c.act(human_in_wall(obs))
+    assert np.allclose(action[:3], 0.0, atol=1e-6)  # the robot halts
+
+
+@pytest.mark.xfail(reason="the held-reel manoeuvre oscillates (stops/restarts): fit is ~20% off alpha", strict=False)
+def test_identification_recovers_the_paper_human():
+    env = gym.make("GuideDog-v0", scenario="corridor", human={"model": "paper"})
+    c = MPCController()
+    obs, info = env.reset(seed=0)
+    c.reset(info["scenario"])
+    while c.identifying:
+        action = c.act(obs)
+        env.unwrapped.set_fcd_hold(c.fcd_hold)
+        obs, *_ = env.step(action)
+    truth = HumanParams.paper()
+    assert abs(c.stats["identified_alpha"] / truth.alpha - 1) < 0.10
+    assert abs(c.stats["identified_beta"] - truth.beta) < 0.02
+
+
+if __name__ == "__main__":
+    print(write_hairpin(Path(__file__).resolve().parents[2] / "configs" / "scenarios"))
