@@ -205,23 +205,28 @@ def _fmt(x: Any, nd: int = 3) -> str:
 
 
 def summary_table(summary: dict[str, Any], meta: dict[str, Any]) -> str:
+    """Table I's shape; where a row matches a paper method its value is given beside, in brackets."""
     lines = [
         f"Scenario `{meta['scenario']}`, {meta['episodes']} episodes from seed {meta['seed']}, {meta['human']} humans.",
-        "Comfort metrics are means over the seeds on which every listed controller succeeded.",
+        "Comfort metrics: means over the seeds on which every listed controller succeeded; "
+        "[brackets]: the paper's Table I (real robot, one route).",
         "",
         "| method | F_dot_rms (N/s) | theta_dot_rms (rad/s) | t_over_Fmax (s) | n_state_changes | RCI | success | time to goal (s) | collisions h/r | rope contacts | solver failures |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, e in summary.items():
+        paper = M.PAPER_TABLE_I.get(name, {})
+
+        def cell(key: str, nd: int, paper_key: str | None = None) -> str:
+            ref = paper.get(paper_key or key)
+            return _fmt(e.get(key), nd) + (f" [{ref}]" if ref is not None else "")
+
         lines.append(
-            f"| {name} | {_fmt(e.get('F_dot_rms'))} | {_fmt(e.get('theta_dot_rms'))} | {_fmt(e.get('t_over_Fmax'))} | "
-            f"{_fmt(e.get('n_state_changes'), 1)} | {_fmt(e.get('rci'), 4)} | {_fmt(e.get('success_rate'), 2)} | "
+            f"| {name} | {cell('F_dot_rms', 3)} | {cell('theta_dot_rms', 3)} | {cell('t_over_Fmax', 3)} | "
+            f"{cell('n_state_changes', 1)} | {cell('rci', 4, 'RCI')} | {_fmt(e.get('success_rate'), 2)} | "
             f"{_fmt(e.get('time_to_goal'), 1)} | {_fmt(e.get('human_collisions'), 0)}/{_fmt(e.get('robot_collisions'), 0)} | "
             f"{_fmt(e.get('rope_contacts'), 0)} | {_fmt(e.get('solver_failures'), 0)} |"
         )
-    lines += ["", "Paper, Table I (real robot, one route):", "", "| method | F_dot_rms | theta_dot_rms | t_over_Fmax | n_state_changes | RCI |", "| --- | --- | --- | --- | --- | --- |"]
-    for name, row in M.PAPER_TABLE_I.items():
-        lines.append(f"| {name} | " + " | ".join(str(v) for v in row) + " |")
     return "\n".join(lines) + "\n"
 
 

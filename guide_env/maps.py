@@ -7,6 +7,7 @@ the bottom of the map (the PGM's last row), so array rows grow with world y.
 from __future__ import annotations
 
 import functools
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -114,8 +115,9 @@ class OccupancyGrid:
     def segment_is_free(self, a: np.ndarray, b: np.ndarray, margin: float = 0.0) -> bool:
         """True if the straight segment a-b stays in free space with the given clearance."""
         a, b = np.asarray(a, float), np.asarray(b, float)
-        n = max(2, int(np.ceil(np.linalg.norm(b - a) / (0.5 * self.resolution))) + 1)
-        pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+        d = b - a
+        n = max(2, int(math.ceil(math.hypot(d[0], d[1]) / (0.5 * self.resolution))) + 1)
+        pts = a + (np.arange(n) / (n - 1))[:, None] * d
         if margin <= 0.0:
             return bool(self.is_free(pts).all())
         return bool((self.clearance(pts) >= margin).all())

@@ -65,9 +65,9 @@ def observation_space(cfg: EnvConfig) -> spaces.Dict:
 
 
 def to_body(vec_world: np.ndarray, yaw: float) -> np.ndarray:
+    """World-frame vectors (..., 2) in the robot frame of heading ``yaw``."""
     c, s = math.cos(yaw), math.sin(yaw)
-    v = np.asarray(vec_world, dtype=float)
-    return np.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1]], axis=-1)
+    return np.asarray(vec_world, dtype=float) @ np.array([[c, -s], [s, c]])
 
 
 class ObservationBuilder:

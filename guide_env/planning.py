@@ -22,9 +22,12 @@ both robot body circles keep ``r_d + d_s``, the rope keeps ``rope_margin``, and 
 move from its previous pose to the new one. The paper checks that last point with a BFS over
 the grid; here the straight (x, y, yaw) interpolation between the two robot poses is sampled
 once per map cell (the ``d_s`` margin covers the gaps), which rejects a transition that only a
-detour would allow. A node keeps the first configuration that passes (greedy: the
-configuration is not part of the search state). The robot pose of the start node is not
-checked: the robot is wherever it is; the first step's pose is.
+detour would allow. A step keeps its parent's configuration where that passes, else takes the
+first that passes in preference order (aligned yaw first, then ``rope_lengths`` in order); the
+configuration is a witness, not part of the search state (greedy: a choice can close a route
+that another would have left open). Keeping it also makes the common step one precomputed
+lookup. The robot pose of the start node is not checked: the robot is wherever it is; the
+first step's pose is.
 
 Controllers replan by calling :func:`replan` (the same function) with the current human pose.
 """
@@ -76,7 +79,7 @@ class PlannerParams:
     position_bin: float = 0.1  # closed-set cell size (m)
     resample_spacing: float = 0.2  # output spacing, the human step
     smooth_sigma: float = 0.3  # Gaussian smoothing (m of arc) of the output; 0 turns it off
-    max_expansions: int = 60_000  # ~10 s of search on a Willow-sized map
+    max_expansions: int = 150_000  # ~15 s of search before giving up
 
     def __post_init__(self) -> None:
         positive = ("step_length", "heading_increment", "max_dtheta", "start_turn", "human_radius", "d_cf",
@@ -405,6 +408,8 @@ def _successors(lat: _Lattice, off: np.ndarray, motion: np.ndarray | None, robot
     chosen = {int(d): parent_cfg for d in np.flatnonzero(keep)}
     ok[keep] = False
     ok[:, parent_cfg] = False
+    if not ok.any():
+        return [(int(kcs[d]), c) for d, c in sorted(chosen.items())]
     c0 = u + robot_off[k, parent_cfg]
     yaw0 = robot_yaw[k, parent_cfg]
     arm = lat.p.robot_circle_offset / lat.res

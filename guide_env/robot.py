@@ -19,6 +19,7 @@ from guide_env.config import RobotConfig
 URDF = "laikago/laikago_toes_zup.urdf"
 # Joint indices of (hip, upper, lower) per leg in laikago_toes_zup.urdf, and a standing pose.
 LEGS = ((0, 1, 2), (4, 5, 6), (8, 9, 10), (12, 13, 14))
+LEG_JOINTS = [j for leg in LEGS for j in leg]
 STAND = (0.0, 0.67, -1.25)
 # Trot: diagonal legs (FR+RL, FL+RR) swing together.
 LEG_PHASE = (0.0, math.pi, math.pi, 0.0)
@@ -96,12 +97,11 @@ class KinematicLaikago:
         if speed > 0.02:
             self.gait_phase += 2 * math.pi * self.cfg.gait_hz * dt
         amp = min(1.0, speed / 0.5)
-        for (hip, upper, lower), offset in zip(LEGS, LEG_PHASE):
+        angles = []
+        for offset in LEG_PHASE:
             ph = self.gait_phase + offset
-            pb.resetJointState(self.body, hip, STAND[0], physicsClientId=self.c)
-            pb.resetJointState(self.body, upper, STAND[1] + 0.3 * amp * math.sin(ph), physicsClientId=self.c)
-            pb.resetJointState(self.body, lower, STAND[2] + 0.4 * amp * max(0.0, math.sin(ph)), physicsClientId=self.c)
-
+            angles += [[STAND[0]], [STAND[1] + 0.3 * amp * math.sin(ph)], [STAND[2] + 0.4 * amp * max(0.0, math.sin(ph))]]
+        pb.resetJointStatesMultiDof(self.body, LEG_JOINTS, angles, physicsClientId=self.c)
 
 def body_circles(x: float, y: float, yaw: float, cfg: RobotConfig) -> np.ndarray:
     """Centres (2, 2) of the two circles that cover the robot (paper, Fig. 5b)."""

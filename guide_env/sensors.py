@@ -22,20 +22,19 @@ class Lidar:
     def __init__(self, client: int, cfg: SensorConfig) -> None:
         self.c, self.cfg = client, cfg
         self.angles = np.linspace(-math.pi, math.pi, cfg.lidar_beams, endpoint=False)
+        self._cos, self._sin = np.cos(self.angles), np.sin(self.angles)
+        self._span = cfg.lidar_range - LIDAR_MIN_RANGE
 
     def scan(self, x: float, y: float, yaw: float, rng: np.random.Generator) -> np.ndarray:
-        cfg = self.cfg
-        a = self.angles + yaw
-        d = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)
-        origin = np.array([x, y, cfg.lidar_height])
-        hits = pb.rayTestBatch(
-            (origin + LIDAR_MIN_RANGE * d).tolist(), (origin + cfg.lidar_range * d).tolist(), physicsClientId=self.c
-        )
-        frac = np.array([h[2] for h in hits])
-        ranges = LIDAR_MIN_RANGE + frac * (cfg.lidar_range - LIDAR_MIN_RANGE)
-        ranges = ranges + rng.normal(0.0, cfg.lidar_sigma, size=ranges.shape)
+        cfg, c, s = self.cfg, math.cos(yaw), math.sin(yaw)
+        dx, dy = c * self._cos - s * self._sin, s * self._cos + c * self._sin
+        z = np.full_like(dx, cfg.lidar_height)
+        start = np.stack([x + LIDAR_MIN_RANGE * dx, y + LIDAR_MIN_RANGE * dy, z], axis=1)
+        end = np.stack([x + cfg.lidar_range * dx, y + cfg.lidar_range * dy, z], axis=1)
+        hits = pb.rayTestBatch(start, end, physicsClientId=self.c)
+        frac = np.fromiter((h[2] for h in hits), dtype=float, count=len(hits))
+        ranges = LIDAR_MIN_RANGE + frac * self._span + rng.normal(0.0, cfg.lidar_sigma, size=frac.shape)
         return np.clip(ranges, LIDAR_MIN_RANGE, cfg.lidar_range)
-
 
 def detect_human(
     robot_pose: tuple[float, float, float], human_xy: np.ndarray, grid: OccupancyGrid, cfg: SensorConfig, rng: np.random.Generator

@@ -12,6 +12,8 @@ from agents.baselines import PathFollower
 from guide_env.config import ConfigError
 from guide_env.maps import MapError
 
+from conftest import ROOT
+
 
 @pytest.fixture(scope="module")
 def env():
@@ -145,3 +147,17 @@ def test_rgb_array_render_is_an_image():
     img = e.render()
     e.close()
     assert img.shape == (240, 320, 3) and img.dtype == np.uint8 and img.std() > 0
+
+
+def test_a_user_scenario_on_the_willow_slam_map_runs_to_the_goal():
+    """A real SLAM map whose walls are mostly unknown cells: solid to robot, human and LiDAR."""
+    metrics, _, _ = _episode(str(ROOT / "configs/scenarios/willow_lobby.yaml"))
+    assert metrics["success"]
+    assert metrics["human_collisions"] == 0 and metrics["robot_collisions"] == 0
+
+
+def test_lidar_sees_willow_walls():
+    e = gym.make("GuideDog-v0", scenario=str(ROOT / "configs/scenarios/willow_lobby.yaml"))
+    obs, _ = e.reset(seed=0)
+    e.close()
+    assert obs["lidar"].min() < 2.0 and obs["lidar"].max() <= 8.0
