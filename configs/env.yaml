@@ -1,10 +1,16 @@
 # GuideDog-v0 defaults. Mirrors guide_env/config.py; gymnasium.make kwargs override any key.
+# scenario: built-in (corridor, l_turn, doorway, paper_route, random_office[:SEED]) or a scenario YAML path
+# traction: fcd (reel force loop) | elastic (string fixed) | inelastic (stiff leash, string fixed)
+# obs_mode: dict (documented in guide_env/observation.py) | flat (robot-frame keys for MLPs)
+# privileged: observe the true human instead of the UKF estimate (debugging only, never for results)
 scenario: corridor
 traction: fcd
 locomotion: kinematic
 obs_mode: dict
 privileged: false
+# Hz; physics_hz must be a whole multiple of control_hz (the env step)
 rates: {physics_hz: 240.0, control_hz: 20.0}
+# m/s, rad/s, N; accel_max = (vx, vy, yaw) rate limits the env applies to every controller
 robot:
   vx_min: -0.5
   vx_max: 0.8
@@ -21,10 +27,13 @@ robot:
   body_circle_radius: 0.2
   base_height: 0.45
   gait_hz: 2.0
+# K N/m, L0 m, damping N s/m; string_length: reel length at reset (fixed in elastic/inelastic)
 rope: {K: 200.0, L0: 0.8, damping: 5.0, inelastic_K: 3000.0, inelastic_damping: 60.0,
   string_length: 0.3, hand_height: 0.9}
+# reel travel s_min..s_max m, reel_speed_max m/s, PI gains (m/s per N, per N s); command_max N
 fcd: {s_min: 0.05, s_max: 0.6, reel_speed_max: 0.5, loop_hz: 80.0, kp: 0.06, ki: 0.4,
   command_max: 50.0, command_rate_max: 150.0, hold: false}
+# paper's model: step_T s, F_th N, delta_F N/s; population ranges are [low, high], drawn per episode
 human:
   model: population
   step_T: 0.2
@@ -40,10 +49,11 @@ human:
   beta_noise: 0.005
   step_hz: [1.6, 2.0]
   reaction_delay: [0.15, 0.4]
-  heading_noise: [0.02, 0.08]
+  heading_noise: [0.01, 0.04]
   sway: [0.01, 0.03]
   hesitation_prob: [0.0, 0.15]
   hesitation_time: [0.2, 0.6]
+# sigmas in m, rad, N; detect_range m; lidar_range m
 sensors:
   detect_sigma_range: 0.05
   detect_sigma_bearing: 0.03
@@ -58,9 +68,12 @@ sensors:
   lidar_sigma: 0.01
   lidar_bins: 24
   lidar_height: 0.3
+# seconds and metres; time_limit ends the episode as truncated
 episode: {time_limit: 150.0, goal_tolerance: 0.5, end_on_rope_contact: false, waypoints: 5,
   waypoint_spacing: 0.5, history: 4, initial_rope_length: 1.1}
+# weights of each reward term, and the scales that make each comfort cost of order 1 per episode
 reward: {progress: 1.0, force_rate: 0.5, heading_rate: 0.5, over_fmax: 0.5, state_change: 0.05,
   collision: 1.0, rope_contact: 0.01, success: 1.0, force_rate_scale: 10.0, heading_rate_scale: 0.2,
   f_max: 40.0}
+# A* lattice: human step (m), heading quantum and bound (deg), safety margin d_s (m)
 planner: {step_length: 0.25, heading_increment_deg: 15.0, max_dtheta_deg: 30.0, safety_margin: 0.1}

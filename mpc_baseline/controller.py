@@ -15,7 +15,8 @@ and the env ignores it.
 
 Failures never raise: a failed plan keeps the previous one (it is time-indexed, so it shifts
 by itself); after ``max_planner_failures`` in a row, or when the kept plan runs out, the robot
-stops and the commanded force eases down until a plan succeeds again. A failed robot MPC
+stops, the commanded force eases down below F_th (the person stands) and the robot moves,
+obstacle-aware, to the path a rope length ahead of the person until a plan succeeds again. A failed robot MPC
 solve reuses the previous solution's next input, then stops.
 """
 
@@ -54,7 +55,10 @@ class ControllerParams:
     replan_interval: float = 2.0  # at most one replan per this many seconds
     max_planner_failures: int = 3  # failed plans in a row before the safe stop
     max_robot_failures: int = 3  # failed robot solves in a row before the safe stop
-    stop_force_rate: float = 10.0  # N/s, how fast the force eases down in the safe stop
+    stop_force_rate: float = 10.0  # N/s, how fast the force eases down in the safe stop ...
+    stop_force: float = 4.0  # N ... to this, below F_th: the person stands, the rope stays taut
+    reposition_speed: float = 0.3  # m/s and rad/s of the safe stop's repositioning
+    reposition_yaw_rate: float = 0.6
     plan_obstacle_radius: float = 5.0  # map points within this of the human or robot go to stage 1
     robot_obstacle_radius: float = 1.5  # ... of the robot go to stage 2
     reel_margin: float = 0.03  # m kept from the reel's travel limits by the planned rope lengths
@@ -264,7 +268,7 @@ class MPCController:
         self.s_h = self.path.project(human, hint_s=self.s_h)
         if np.linalg.norm(self.path.point_at(self.s_h) - human) > p.replan_deviation:
             self._replan_path(t, human, pose)
-        if self.plan is None or self.planner_fail_run or (self.step - 1) % p.plan_every == 0:
+        if self.plan is None or (self.step - 1) % p.plan_every == 0:
             self._plan(t, pose, human, force, q)
         if self.plan is not None and not self.stopping:
             t0 = t - self.t_plan
@@ -278,8 +282,35 @@ class MPCController:
         if self.plan is None or self.stopping:
             self._enter_stop()
         self.stats["safe_stop_steps"] += 1
-        self.F_cmd = max(0.0, self.F_cmd - p.stop_force_rate * self.dt)
-        return np.array([0.0, 0.0, 0.0, self.F_cmd])
+        self.F_cmd = max(min(self.F_cmd, p.stop_force), self.F_cmd - p.stop_force_rate * self.dt)
+        return np.array([*self._reposition(pose, human), self.F_cmd])
+
+    def _reposition(self, pose: np.ndarray, human: np.ndarray) -> np.ndarray:
+        """Safe stop: the human is eased to standing while the robot moves, obstacle-aware (stage 2),
+        to the path a rope length ahead of the human, from where planning can start again (at a
+        bend, where the robot stood when the plans failed is often a pose no plan starts from)."""
+        p, hp = self.params, self.hp
+        lead = 0.5 * (hp.l_min + hp.l_max)
+        anchor = _extend(self.path, self.s_h + lead)
+        tangent = _extend(self.path, self.s_h + lead + 0.3) - anchor
+        yaw = math.atan2(tangent[1], tangent[0])
+        target = np.array([*(anchor + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])), yaw])
+        d = target[:2] - pose[:2]
+        dyaw = math.atan2(math.sin(yaw - pose[2]), math.cos(yaw - pose[2]))
+        k = np.arange(self.rp.M + 1) * self.rp.T
+        frac = np.minimum(1.0, k * p.reposition_speed / max(float(np.linalg.norm(d)), 1e-6))
+        frac_yaw = np.minimum(1.0, k * p.reposition_yaw_rate / max(abs(dyaw), 1e-6))
+        ref = np.column_stack([pose[0] + frac * d[0], pose[1] + frac * d[1], pose[2] + frac_yaw * dyaw])
+        try:
+            rp = self.robot.solve(pose, ref, self._points_near([pose[:2]], p.robot_obstacle_radius), walking=False)
+        except (ValueError, RuntimeError):
+            return np.zeros(3)
+        self.timing["robot"].append(rp.solve_time_s)
+        if not rp.success:
+            self._count("robot_failures")
+            self.robot.reset()
+            return np.zeros(3)
+        return rp.u[0]
 
     def _enter_stop(self) -> None:
         if not self.stopping:
