@@ -37,7 +37,7 @@ class PathFollower:
     def _target(self, human: np.ndarray) -> tuple[np.ndarray, float]:
         """Robot centre and yaw: pull the human toward a point just ahead on the path, from a rope
         length away, where the robot's body fits; else stand on the path a rope length ahead."""
-        aim = extend_path(self.path, self.s_human + self.lookahead) - human
+        aim = self.path.point_beyond(self.s_human + self.lookahead) - human
         if np.linalg.norm(aim) > 1e-3:
             heading = math.atan2(aim[1], aim[0])
             e = np.array([math.cos(heading), math.sin(heading)])
@@ -45,8 +45,8 @@ class PathFollower:
             if (self.grid.clearance(body_circles(*target, heading, self.robot_cfg)) >= self.clearance).all():
                 return target, heading
         s_anchor = self.s_human + self.lead
-        anchor = extend_path(self.path, s_anchor)
-        tangent = extend_path(self.path, s_anchor + 0.3) - anchor
+        anchor = self.path.point_beyond(s_anchor)
+        tangent = self.path.point_beyond(s_anchor + 0.3) - anchor
         heading = math.atan2(tangent[1], tangent[0])
         return anchor + self.d_cf * np.array([math.cos(heading), math.sin(heading)]), heading
 
@@ -66,11 +66,3 @@ class PathFollower:
         command[:3] = np.clip(command[:3], [r.vx_min, -r.vy_max, -r.yaw_rate_max], [r.vx_max, r.vy_max, r.yaw_rate_max])
         return self.scale.to_action(command)
 
-
-def extend_path(path, s: float) -> np.ndarray:
-    """The path point at arc length s, continued straight past its end along the last heading."""
-    end = path.length
-    if s <= end:
-        return np.asarray(path.point_at(s), dtype=float)
-    heading = float(path.points[-1, 2])
-    return np.asarray(path.point_at(end), dtype=float) + (s - end) * np.array([math.cos(heading), math.sin(heading)])

@@ -70,7 +70,8 @@ def run_episode(name: str, seed: int, env_kwargs: dict[str, Any], config: str | 
                 series.update({f"planned_{k}": np.asarray(v) for k, v in ps.items()})
                 planned = planned_metrics(ps, env.unwrapped.dt, env.unwrapped.cfg.reward.f_max)
         t_id = float(stats.get("identification_end_t", 0.0) or 0.0)
-        phases = split_metrics(series, t_id, env.unwrapped.dt, env.unwrapped.cfg.reward.f_max) if t_id > 0 else (None, None)
+        u = env.unwrapped
+        phases = split_metrics(series, t_id, u.dt, u.cfg.reward.f_max, u.human.steps_per_decision) if t_id > 0 else (None, None)
         scalars = {k: float(v) for k, v in stats.items() if isinstance(v, (int, float, bool))}
         return EpisodeResult(name, seed, metrics, planned, *phases, scalars, series=series)
     finally:
@@ -78,25 +79,42 @@ def run_episode(name: str, seed: int, env_kwargs: dict[str, Any], config: str | 
 
 
 def planned_metrics(ps: dict[str, np.ndarray], dt: float, f_max: float) -> dict[str, float]:
-    """The paper's `planned` row: the plan's force series interpolated to the control rate."""
-    t = np.arange(ps["t"][0], ps["t"][-1] + 1e-9, dt)
-    force = M.planned_force_series(ps["t"], ps["force"], dt)
-    human = np.stack([np.interp(t, ps["t"], ps["human"][:, i]) for i in range(2)], axis=1)
-    q = np.interp(t, ps["t"], ps["q"]).round()
-    return M.episode_metrics(
-        force=force[: len(t)], positions=human, walking=q, dt=dt, f_max=f_max, success=True,
+    """The paper's `planned` row: the plan's force series interpolated to the control rate
+    before differencing. The planned human walks along the planned force, so its heading is
+    the planned force direction (held while standing), one step per plan."""
+    t = np.asarray(ps["t"], dtype=float)
+    force = M.planned_force_series(t, ps["force"], dt)
+    step = float(np.median(np.diff(t))) if len(t) > 1 else dt
+    q = np.asarray(ps["q"]).round()
+    # Unit steps along the planned direction: heading_series then reads that direction.
+    direction = np.asarray(ps["direction"], dtype=float)
+    walk = np.cumsum(np.stack([np.cos(direction), np.sin(direction)], axis=1) * q[:, None], axis=0)
+    return M.EpisodeMetrics(
+        F_dot_rms=M.f_dot_rms(force, dt),
+        theta_dot_rms=M.theta_dot_rms(np.vstack([[0.0, 0.0], walk])[1:], step, q, 0.5),
+        t_over_Fmax=M.t_over_fmax(force, dt, f_max),
+        n_state_changes=M.n_state_changes(q),
+        success=True, human_collisions=0, robot_collisions=0, rope_contacts=0,
         time_to_goal=float(t[-1] - t[0]),
     ).as_dict()
 
 
-def split_metrics(series: dict[str, np.ndarray], t_split: float, dt: float, f_max: float) -> tuple[dict, dict]:
-    """Comfort metrics of the log before and after t_split (both include the sample at t_split)."""
-    t = series["t"]
+def split_metrics(series: dict[str, np.ndarray], t_split: float, dt: float, f_max: float,
+                  steps_per_decision: int) -> tuple[dict, dict]:
+    """The four comfort metrics of the log before and after t_split (both keep the sample at
+    t_split), computed as GuideEnv.episode_metrics does (the heading once per human step)."""
+    from guide_env.env import MIN_HUMAN_STEP
+
+    t, n = series["t"], steps_per_decision
     out = []
     for keep in (t <= t_split + 1e-9, t >= t_split - 1e-9):
-        m = M.episode_metrics(series["force"][keep], series["track"][keep], series["q"][keep], dt, f_max, success=True)
-        d = m.as_dict() if hasattr(m, "as_dict") else dict(m)
-        out.append({k: float(d[k]) for k in METRIC_KEYS})
+        force, track, q = series["force"][keep], series["track"][keep], series["q"][keep]
+        out.append({
+            "F_dot_rms": M.f_dot_rms(force, dt),
+            "theta_dot_rms": M.theta_dot_rms(track[::n], n * dt, q[::n], MIN_HUMAN_STEP),
+            "t_over_Fmax": M.t_over_fmax(force, dt, f_max),
+            "n_state_changes": float(M.n_state_changes(q)),
+        })
     return out[0], out[1]
 
 
@@ -184,7 +202,8 @@ def summarise(results: dict[tuple[str, int], EpisodeResult], controllers: list[s
             rows["planned"] = np.array([summary["planned"][k]["mean"] for k in METRIC_KEYS])
     references = {k: rows[k] for k in M.REFERENCE_METHODS if k in rows and np.all(np.isfinite(rows[k]))}
     for name, row in rows.items():
-        if np.all(np.isfinite(row)) and references:
+        # fair_rci needs all four reference rows; a run without them reports no RCI
+        if np.all(np.isfinite(row)) and len(references) == len(M.REFERENCE_METHODS):
             summary[name]["rci"] = M.fair_rci(references, name, row)
             summary[name]["rci_references"] = sorted(set(references) | {name})
     return summary

@@ -33,6 +33,17 @@ def _mpc(_: str | None) -> Controller:
     return MPCController()
 
 
+def _learned(default_folder: str, kind: str) -> Callable[[str | None], Controller]:
+    def make(folder: str | None) -> Controller:
+        from agents.learned import REPO, PolicyController
+
+        controller = PolicyController(folder or REPO / default_folder)
+        controller.name = kind
+        return controller
+
+    return make
+
+
 REGISTRY: dict[str, ControllerSpec] = {
     "mpc": ControllerSpec(_mpc, {"traction": "fcd"}, "the paper's two-stage MPC with the FCD (identification first)"),
     "elastic": ControllerSpec(_mpc, {"traction": "elastic"}, "the same planning, elastic rope, reel fixed"),
@@ -40,6 +51,12 @@ REGISTRY: dict[str, ControllerSpec] = {
     "baseline": ControllerSpec(_baseline, {"traction": "fcd"}, "path follower at a constant 18 N (FCD on)"),
     "baseline_elastic": ControllerSpec(_baseline, {"traction": "elastic"}, "path follower, elastic rope, no FCD"),
     "baseline_inelastic": ControllerSpec(_baseline, {"traction": "inelastic"}, "path follower, inelastic leash"),
+    "ppo": ControllerSpec(_learned("agents/pretrained/ppo_guidedog", "ppo"), {"traction": "fcd"},
+                          "PPO fine-tuned from BC+DAgger of the MPC (ppo:FOLDER loads another policy folder)"),
+    "bc": ControllerSpec(_learned("agents/pretrained/ppo_guidedog/bc", "bc"), {"traction": "fcd"},
+                         "BC+DAgger clone of the MPC, no RL (bc:FOLDER loads another)"),
+    "ppo_scratch": ControllerSpec(_learned("agents/pretrained/ppo_scratch", "ppo_scratch"), {"traction": "fcd"},
+                                  "PPO from scratch, same step budget (ppo_scratch:FOLDER loads another)"),
 }
 
 

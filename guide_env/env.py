@@ -206,6 +206,10 @@ class GuideEnv(gym.Env):
         if hold:
             self.traction.state.reel_speed = 0.0
 
+    def set_estimator_human_params(self, alpha: float, beta: float) -> None:
+        """Give the UKF's walking model identified alpha, beta (a controller's ``human_params``)."""
+        self.observer.set_human_params(alpha, beta)
+
     def _fixed_point(self) -> tuple[float, float]:
         x, y, yaw = self.robot.pose()
         return fixed_point(x, y, yaw, self.cfg.robot.d_cf)

@@ -146,6 +146,17 @@ class ReferencePath:
         return np.stack([np.interp(s, self.arc_length, self.points[:, 0]),
                          np.interp(s, self.arc_length, self.points[:, 1])], axis=-1)
 
+    def point_beyond(self, s: float) -> np.ndarray:
+        """(x, y) at arc length s, continued straight past the end along the last heading.
+
+        Controllers aim the robot a rope length ahead of the person, which near the goal lies
+        past the path's end.
+        """
+        if s <= self.length:
+            return self.point_at(s)
+        heading = float(self.points[-1, 2])
+        return self.point_at(self.length) + (s - self.length) * np.array([math.cos(heading), math.sin(heading)])
+
     def waypoints_ahead(self, s: float, count: int, spacing: float) -> np.ndarray:
         """(count, 2) points at s + spacing, s + 2 spacing, ...; past the goal they repeat it."""
         if count < 0 or not spacing > 0:

@@ -77,6 +77,15 @@ class ControllerParams:
     id_gain: float = 1.5  # lateral / heading gains of the path following during the manoeuvre
     id_yaw_gain: float = 2.0
 
+    def __post_init__(self) -> None:
+        for name in ("plan_every", "max_planner_failures", "max_robot_failures"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"ControllerParams.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("ref_force", "replan_deviation", "stop_force_rate", "reposition_speed", "reposition_yaw_rate",
+                     "plan_obstacle_radius", "robot_obstacle_radius", "alpha", "id_max_time"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ControllerParams.{name} must be > 0, got {getattr(self, name)}")
+
 
 _PLANNERS: dict[HumanPlannerParams, HumanMotionPlanner] = {}
 _ROBOTS: dict[RobotMPCParams, RobotMPC] = {}
@@ -117,7 +126,6 @@ class MPCController:
         cfg, p = info.config, self.params
         self.info, self.dt = info, float(info.dt)
         self.scale = ActionScale.from_config(cfg)
-        self.mode = cfg.traction
         self.d_cf = cfg.robot.d_cf
         self.planner = _planner(self._planner_params(cfg))
         self.robot = _robot_mpc(self.config.robot)
@@ -148,7 +156,8 @@ class MPCController:
         self.id_force_avg = 0.0
         self.stats = {
             "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
-            "safe_stops": 0, "planned_restarts": 0, "plans_rejected": 0, "safe_stop_steps": 0, "path_replans": 0, "path_replan_failures": 0,
+            "plans_rejected": 0, "planned_restarts": 0, "safe_stops": 0, "safe_stop_steps": 0,
+            "path_replans": 0, "path_replan_failures": 0,
             "identification_end_t": 0.0, "identified_alpha": float("nan"), "identified_beta": float("nan"),
             "identification_failed": False, "identification_lag": float("nan"),
         }
@@ -207,9 +216,9 @@ class MPCController:
             self._finish_identification(t)
             return None
         # follow the path: heading to a point ahead, lateral offset corrected by vy
-        aim = _extend(self.path, s_robot + 0.6) - pose[:2]
+        aim = self.path.point_beyond(s_robot + 0.6) - pose[:2]
         heading = math.atan2(aim[1], aim[0])
-        near = _extend(self.path, s_robot) - pose[:2]
+        near = self.path.point_beyond(s_robot) - pose[:2]
         c, s = math.cos(pose[2]), math.sin(pose[2])
         lateral = -s * near[0] + c * near[1]
         yaw_err = math.atan2(math.sin(heading - pose[2]), math.cos(heading - pose[2]))
@@ -224,7 +233,7 @@ class MPCController:
         """The path turns within the robot's stopping distance plus a margin."""
         ahead = speed**2 / (2 * self.config.identification.accel) + 1.0
         s = np.linspace(s_robot, s_robot + ahead, 6)
-        pts = np.array([_extend(self.path, v) for v in s])
+        pts = np.array([self.path.point_beyond(v) for v in s])
         d = np.diff(pts, axis=0)
         h = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
         return bool(np.ptp(h) > self.params.id_turn_limit) or s_robot + ahead > self.path.length + 1.5
@@ -291,8 +300,8 @@ class MPCController:
         bend, where the robot stood when the plans failed is often a pose no plan starts from)."""
         p, hp = self.params, self.hp
         lead = 0.5 * (hp.l_min + hp.l_max)
-        anchor = _extend(self.path, self.s_h + lead)
-        tangent = _extend(self.path, self.s_h + lead + 0.3) - anchor
+        anchor = self.path.point_beyond(self.s_h + lead)
+        tangent = self.path.point_beyond(self.s_h + lead + 0.3) - anchor
         yaw = math.atan2(tangent[1], tangent[0])
         target = np.array([*(anchor + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])), yaw])
         d = target[:2] - pose[:2]
@@ -404,7 +413,7 @@ class MPCController:
         p, hp = self.params, self.hp
         speed = float(np.clip(self.alpha * p.ref_force + self.beta, *p.ref_speed))
         s = np.minimum(s_h + speed * hp.T * np.arange(hp.N + 1), self.path.length + p.goal_extension)
-        return np.array([_extend(self.path, v) for v in s])
+        return np.array([self.path.point_beyond(v) for v in s])
 
     def _points_near(self, centres: list[np.ndarray], radius: float) -> np.ndarray:
         if self.tree is None:
@@ -452,11 +461,3 @@ class MPCController:
         """Wall times (s) of every stage-1 and stage-2 solve of the episode (bench/mpc_timing.py)."""
         return {k: np.asarray(v) for k, v in self.timing.items()}
 
-
-def _extend(path, s: float) -> np.ndarray:
-    """The path point at arc length s, continued straight past its end (agents.baselines.extend_path;
-    mpc_baseline may not import agents)."""
-    if s <= path.length:
-        return np.asarray(path.point_at(s), dtype=float)
-    heading = float(path.points[-1, 2])
-    return np.asarray(path.point_at(path.length), dtype=float) + (s - path.length) * np.array([math.cos(heading), math.sin(heading)])

@@ -1,0 +1,109 @@
+"""Training config validation, the scenario-mixing env, and the BC term of fine-tuning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from agents.ppo import BCRegularisedPPO, ScenarioMixEnv, load_train_config, ppo_kwargs
+
+CONFIG = "configs/ppo.yaml"
+
+
+def _write(tmp_path, edit):
+    data = yaml.safe_load(open(CONFIG))
+    edit(data)
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_shipped_config_parses_with_zoo_schedules():
+    cfg = load_train_config(CONFIG)
+    kw = ppo_kwargs(cfg.ppo)
+    assert kw["learning_rate"](1.0) == pytest.approx(3e-4) and kw["learning_rate"](0.5) == pytest.approx(1.5e-4)
+    assert kw["policy_kwargs"]["activation_fn"] is torch.nn.Tanh
+    assert "paper_route" not in cfg.training.scenarios
+    assert cfg.training.train_seeds[1] <= cfg.training.eval_seed
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda d: d["training"].update(scenarios=["corridor", "paper_route"]), "held-out"),
+    (lambda d: d["training"].update(train_seeds=[0, 2_000_000]), "train_seeds"),
+    (lambda d: d["GuideDog-v0"].update(n_stepz=3), "n_stepz"),
+    (lambda d: d["bc"].update(epochz=3), "epochz"),
+    (lambda d: d["GuideDog-v0"]["policy_kwargs"].update(activation_fn="swish"), "activation_fn"),
+])
+def test_bad_config_is_named(tmp_path, edit, match):
+    with pytest.raises(ValueError, match=match):
+        cfg = load_train_config(_write(tmp_path, edit))
+        ppo_kwargs(cfg.ppo)
+
+
+def test_scenario_mix_draws_training_scenarios_and_seeds():
+    env = ScenarioMixEnv(["corridor", "l_turn"], (10, 20), {"episode": {"time_limit": 0.5}})
+    env.reset(seed=0)
+    seen, seeds = set(), set()
+    for _ in range(8):
+        _, info = env.reset()
+        seen.add(info["scenario_name"])
+        seeds.add(info["episode_seed"])
+    assert seen == {"corridor", "l_turn"} and all(10 <= s < 20 for s in seeds)
+    obs, *_ = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs)
+    env.close()
+
+
+def test_bc_term_decays_and_pulls_toward_the_demos():
+    env = VecNormalize(DummyVecEnv([lambda: ScenarioMixEnv(["corridor"], (0, 10), {"episode": {"time_limit": 2.0}})]),
+                       norm_obs=True, norm_reward=False)
+    model = BCRegularisedPPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=2, seed=0, device="cpu",
+                             policy_kwargs={"net_arch": [16]})
+    obs = np.random.default_rng(0).normal(size=(256, env.observation_space.shape[0])).astype(np.float32)
+    target = np.full((256, 4), 0.7, np.float32)
+    model.set_demos(obs, target, coef=50.0, decay_steps=1000, batch_size=64)
+    assert model.bc_lambda() == pytest.approx(50.0)
+
+    def nll() -> float:
+        with torch.no_grad():
+            _, logp, _ = model.policy.evaluate_actions(torch.as_tensor(obs), torch.as_tensor(target))
+        return -float(logp.mean())
+
+    before = nll()
+    model.learn(128)
+    assert nll() < before
+    assert model.bc_lambda() == pytest.approx(50.0 * (1 - 128 / 1000))
+    model.num_timesteps = 5000
+    assert model.bc_lambda() == 0.0
+    env.close()
+
+
+def test_scenario_mix_redraws_a_seed_without_a_feasible_path(monkeypatch):
+    from guide_env.planning import PlanningError
+
+    env = ScenarioMixEnv(["corridor"], (0, 1000), {"episode": {"time_limit": 0.5}})
+    inner, calls = env._env("corridor"), []
+    plain = inner.reset
+
+    def flaky(*, seed=None, options=None):
+        calls.append(seed)
+        if len(calls) == 1:
+            raise PlanningError("no reference path")
+        return plain(seed=seed, options=options)
+
+    monkeypatch.setattr(inner, "reset", flaky)
+    _, info = env.reset(seed=0)
+    assert len(calls) == 2 and calls[0] != calls[1] and info["skipped_seeds"] == 1
+    env.close()
+
+
+def test_scenario_mix_space_matches_the_flat_env():
+    import gymnasium as gym
+
+    env = ScenarioMixEnv(["random_office"], (0, 10), {"episode": {"history": 2}})
+    flat = gym.make("GuideDog-v0", obs_mode="flat", episode={"history": 2})
+    assert env.observation_space == flat.observation_space and env.action_space == flat.action_space
+    flat.close()
