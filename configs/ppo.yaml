@@ -3,7 +3,7 @@
 # imitation stages. Sized for the shipped model on a 2-core machine (~60-90 min in all).
 GuideDog-v0:
   n_envs: 2
-  n_timesteps: 500000
+  n_timesteps: 300000
   policy: MlpPolicy
   n_steps: 1024
   batch_size: 256
@@ -25,6 +25,7 @@ GuideDog-v0:
 training:
   scenarios: [corridor, l_turn, doorway, random_office]  # paper_route is never trained on
   train_seeds: [0, 100000]        # episode seeds of training, demos and DAgger
+  office_pool: 8                  # random_office maps per training env
   eval_seed: 1000000              # held-out evaluation seeds start here
   eval_scenarios: [corridor, l_turn, doorway]
   eval_episodes: 4
@@ -58,5 +59,5 @@ dagger:
 
 finetune:
   bc_coef: 1.0
-  bc_decay_steps: 200000
+  bc_decay_steps: 150000
   bc_batch_size: 256

@@ -260,8 +260,10 @@ def run(cfg: RunConfig, perception: Perception | None = None) -> dict[str, Any]:
         end: dict[str, Any] = {"reason": "", "success": False}
         wall0 = time.monotonic()
         try:
-            rig.fcd.start()
+            # Controllers may build solvers in reset (the MPC's take ~1 s): do it before arming the
+            # FCD, whose 200 ms watchdog would otherwise trip.
             controller.reset(rig.info)
+            rig.fcd.start()
             end = _loop(cfg, rig, controller, supervisor, log, starts, period)
         except Exception as exc:  # noqa: BLE001  (any failure: stop safely, then report it)
             traceback.print_exc()
@@ -289,6 +291,7 @@ def _loop(
     max_time = cfg.max_time_s if cfg.max_time_s is not None else env_cfg.episode.time_limit
     goal = np.asarray(info.goal, dtype=float)
     applied = np.zeros(4)
+    holding = False
     deadline = time.monotonic()
     k = 0
     while True:
@@ -312,6 +315,10 @@ def _loop(
             return acted["command"]
 
         cmd = supervisor.guarded(act, m.fcd_age_s, m.loc_age_s)
+        hold = bool(getattr(controller, "fcd_hold", False))
+        if hold != holding and not cmd.stop:
+            rig.fcd.hold(hold)  # the controller asks for the reel locked (identification)
+            holding = hold
         _apply(rig, cmd)
         applied = np.array([cmd.vx, cmd.vy, cmd.yaw_rate, cmd.force])
         t = k * info.dt
