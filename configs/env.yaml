@@ -76,4 +76,4 @@ reward: {progress: 1.0, force_rate: 0.5, heading_rate: 0.5, over_fmax: 0.5, stat
   collision: 1.0, rope_contact: 0.01, success: 1.0, force_rate_scale: 10.0, heading_rate_scale: 0.2,
   f_max: 40.0}
 # A* lattice: human step (m), heading quantum and bound (deg), safety margin d_s (m)
-planner: {step_length: 0.25, heading_increment_deg: 15.0, max_dtheta_deg: 30.0, safety_margin: 0.1}
+planner: {step_length: 0.25, heading_increment_deg: 7.5, max_dtheta_deg: 30.0, safety_margin: 0.1}

@@ -47,10 +47,24 @@ robot:                    # stage 2: robot tracking MPC
   softmin_sharpness: 100.0
   ipopt: {max_iter: 50, tol: 1.0e-06, acceptable_tol: 1.0e-04, acceptable_iter: 5,
           constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps}
-identification:
-  cutoff_hz: 1.0
+identification:           # manoeuvre + fit of v = alpha F + beta (reel held)
+  enabled: true           # false: skip it and plan with alpha, beta below
+  alpha: 0.019            # m/(s N), used when skipped or when the fit fails
+  beta: 0.008             # m/s
+  cutoff_hz: 1.0          # Butterworth low-pass of force and positions
   filter_order: 2
-  F_walk_min: 8.0
-  v_walk_min: 0.02
-  accel: 0.2              # manoeuvre acceleration, m/s^2
-  v_hold: 0.7             # manoeuvre cruise speed, m/s
+  F_walk_min: 9.0         # N: fit samples above this (F_th = 8 N) ...
+  v_walk_min: 0.02        # m/s ... and faster than this ...
+  settle_time: 0.5        # s ... after the first of each walking stretch
+  F_start: 11.0           # N: the robot's speed ramps the tension from F_start ...
+  F_rate: 2.5             # N/s ...
+  F_end: 26.0             # N ... to F_end, then holds it hold_time
+  force_gain: 0.02        # m/s per N of tension error
+  hold_time: 1.0          # s
+  max_time: 12.0          # s, at the latest (a turn of the path ahead ends it earlier)
+  max_lag: 0.6            # s: force-to-speed lags searched
+  alpha_range: [0.004, 0.06]  # a fit outside these keeps alpha, beta above
+  beta_range: [-0.15, 0.15]
+  turn_limit: 0.4363323129985824  # 25 deg of path heading change ahead ends the manoeuvre
+  lateral_gain: 1.5       # path following while identifying
+  yaw_gain: 2.0

@@ -146,7 +146,7 @@ class RewardConfig:
 @dataclass
 class PlannerConfig:
     step_length: float = 0.25
-    heading_increment_deg: float = 15.0
+    heading_increment_deg: float = 7.5
     max_dtheta_deg: float = 30.0
     safety_margin: float = 0.1
 

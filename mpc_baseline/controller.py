@@ -29,14 +29,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 from scipy.spatial import cKDTree
 
 from guide_env.controller import ActionScale, ScenarioInfo
 from guide_env.planning import PlannerParams, PlanningError, plan_reference_path
 
 from .human_planner import HumanMotionPlanner, HumanPlan
-from .identification import identify_alpha_beta
+from .identification import fit_with_lag, force_reference, speed_along
 from .params import HumanPlannerParams, MPCConfig, RobotMPCParams, load_mpc_config
 from .robot_mpc import RobotMPC, body_circles
 
@@ -63,26 +62,12 @@ class ControllerParams:
     robot_obstacle_radius: float = 1.5  # ... of the robot go to stage 2
     reel_margin: float = 0.03  # m kept from the reel's travel limits by the planned rope lengths
     fixed_rope_w_l: float = 1.0  # 1/N^2: w_l with a fixed string, ties K dl to dF
-    # identification manoeuvre (the profile's accel / v_hold / filter are configs/mpc.yaml's)
-    identify: bool = True
-    alpha: float = 0.019  # prior alpha, beta: used when identification is off or fails
-    beta: float = 0.008
-    id_force_cap: float = 30.0  # N: stop accelerating once the measured force passes this
-    id_hold_time: float = 3.0  # s at constant speed (or capped force) after the ramp
-    id_max_time: float = 12.0  # s, the manoeuvre ends at the latest here
-    id_alpha_range: tuple[float, float] = (0.004, 0.06)  # a fit outside these is rejected (prior kept)
-    id_beta_range: tuple[float, float] = (-0.15, 0.15)
-    id_max_lag: float = 0.6  # s: force-to-speed lags searched (reaction delay, filter lag)
-    id_turn_limit: float = math.radians(25.0)  # path heading change ahead that ends the manoeuvre
-    id_gain: float = 1.5  # lateral / heading gains of the path following during the manoeuvre
-    id_yaw_gain: float = 2.0
-
     def __post_init__(self) -> None:
         for name in ("plan_every", "max_planner_failures", "max_robot_failures"):
             if getattr(self, name) < 1:
                 raise ValueError(f"ControllerParams.{name} must be >= 1, got {getattr(self, name)}")
         for name in ("ref_force", "replan_deviation", "stop_force_rate", "reposition_speed", "reposition_yaw_rate",
-                     "plan_obstacle_radius", "robot_obstacle_radius", "alpha", "id_max_time"):
+                     "plan_obstacle_radius", "robot_obstacle_radius"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ControllerParams.{name} must be > 0, got {getattr(self, name)}")
 
@@ -109,7 +94,8 @@ def _robot_mpc(p: RobotMPCParams) -> RobotMPC:
 
 
 class MPCController:
-    """Two-stage MPC guide controller; ``fcd_hold`` and ``stats`` are read by the run loops."""
+    """Two-stage MPC guide controller. The run loops read ``fcd_hold`` (reel held), ``human_params``
+    ((alpha, beta) once identified, for the UKF's walking model; None before) and ``stats``."""
 
     name = "mpc"
 
@@ -119,11 +105,12 @@ class MPCController:
         self.config = config
         self.params = params or ControllerParams()
         self.fcd_hold = False
+        self.human_params: tuple[float, float] | None = None
         self.stats: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ reset
     def reset(self, info: ScenarioInfo) -> None:
-        cfg, p = info.config, self.params
+        cfg = info.config
         self.info, self.dt = info, float(info.dt)
         self.scale = ActionScale.from_config(cfg)
         self.d_cf = cfg.robot.d_cf
@@ -135,7 +122,9 @@ class MPCController:
         self.tree = cKDTree(self.points) if len(self.points) else None
         self.path = info.reference_path
         self.s_h = 0.0
-        self.alpha, self.beta = p.alpha, p.beta
+        ip = self.config.identification
+        self.alpha, self.beta = ip.alpha, ip.beta
+        self.human_params = None
         self.step = 0
         self.plan: HumanPlan | None = None
         self.t_plan = 0.0
@@ -148,12 +137,11 @@ class MPCController:
         self.last_replan_t = -np.inf
         self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction", "human", "q")}
         self.timing: dict[str, list[float]] = {"planner": [], "robot": []}
-        self.identifying = p.identify
-        self.fcd_hold = p.identify
-        self.id_log: dict[str, list[float]] = {"t": [], "force": [], "v": []}
-        self.id_speed = 0.0
+        self.identifying = ip.enabled
+        self.fcd_hold = ip.enabled
+        self.id_log: dict[str, list] = {"t": [], "force": [], "human": [], "rope": []}
+        self.id_vx = 0.0
         self.id_hold_from: float | None = None
-        self.id_force_avg = 0.0
         self.stats = {
             "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
             "plans_rejected": 0, "planned_restarts": 0, "safe_stops": 0, "safe_stop_steps": 0,
@@ -192,81 +180,69 @@ class MPCController:
     def _identify_step(self, t: float, pose: np.ndarray, human: np.ndarray, force: float,
                        obs: dict[str, np.ndarray]) -> np.ndarray | None:
         """One step of the manoeuvre; None when it has just ended (guidance takes this step)."""
-        p, ip = self.params, self.config.identification
-        # speed of the human along the rope, from the UKF's velocity (both in the robot frame)
-        rel = np.asarray(obs["human_position"], dtype=float)
-        rope = np.array([-self.d_cf, 0.0]) - rel
-        v_along = float(np.asarray(obs["human_velocity"], dtype=float) @ rope / max(np.linalg.norm(rope), 1e-6))
-        self.id_log["t"].append(t)
-        self.id_log["force"].append(force)
-        self.id_log["v"].append(v_along)
+        ip = self.config.identification
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        rope = pose[:2] - self.d_cf * np.array([c, s]) - human  # human -> fixed point: the pull
+        e = rope / max(float(np.linalg.norm(rope)), 1e-6)
+        for key, value in (("t", t), ("force", force), ("human", human.copy()), ("rope", e)):
+            self.id_log[key].append(value)
         self.s_h = self.path.project(human, hint_s=self.s_h)
         s_robot = self.path.project(pose[:2], hint_s=self.s_h + 1.4)
-        self.id_force_avg += (force - self.id_force_avg) * self.dt / 1.0  # ~1 s mean: the rope oscillates
-        if self.id_speed < ip.v_hold and self.id_force_avg < p.id_force_cap:
-            self.id_speed = min(self.id_speed + ip.accel * self.dt, ip.v_hold)
-        elif self.id_hold_from is None:
+        F_ref = float(force_reference(t, ip))
+        if F_ref >= ip.F_end and self.id_hold_from is None:
             self.id_hold_from = t
         done = (
-            t >= p.id_max_time
-            or (self.id_hold_from is not None and t - self.id_hold_from >= p.id_hold_time)
-            or self._turn_ahead(s_robot, self.id_speed)
+            t >= ip.max_time
+            or (self.id_hold_from is not None and t - self.id_hold_from >= ip.hold_time)
+            or self._turn_ahead(s_robot, self.id_vx)
         )
         if done:
             self._finish_identification(t)
             return None
+        # the robot keeps pace with the person (UKF velocity, robot frame) and corrects the
+        # tension error: the held rope's force follows the slow ramp, the person walks steadily
+        e_body = np.array([c * e[0] + s * e[1], -s * e[0] + c * e[1]])
+        v_h = float(np.asarray(obs["human_velocity"], dtype=float) @ e_body)
+        r = self.rp
+        self.id_vx = float(np.clip(v_h + ip.force_gain * (F_ref - force), 0.0, r.vx_max))
         # follow the path: heading to a point ahead, lateral offset corrected by vy
         aim = self.path.point_beyond(s_robot + 0.6) - pose[:2]
         heading = math.atan2(aim[1], aim[0])
         near = self.path.point_beyond(s_robot) - pose[:2]
-        c, s = math.cos(pose[2]), math.sin(pose[2])
         lateral = -s * near[0] + c * near[1]
         yaw_err = math.atan2(math.sin(heading - pose[2]), math.cos(heading - pose[2]))
-        r = self.rp
-        vy = float(np.clip(p.id_gain * lateral, -r.vy_max, r.vy_max))
-        w = float(np.clip(p.id_yaw_gain * yaw_err, -r.omega_max, r.omega_max))
+        vy = float(np.clip(ip.lateral_gain * lateral, -r.vy_max, r.vy_max))
+        w = float(np.clip(ip.yaw_gain * yaw_err, -r.omega_max, r.omega_max))
         # the reel is held: command the measured force so that releasing it is smooth
         self.F_cmd = force
-        return np.array([self.id_speed, vy, w, force])
+        return np.array([self.id_vx, vy, w, force])
 
     def _turn_ahead(self, s_robot: float, speed: float) -> bool:
-        """The path turns within the robot's stopping distance plus a margin."""
-        ahead = speed**2 / (2 * self.config.identification.accel) + 1.0
+        """The path turns within the next 2 s of travel plus a metre, or ends there."""
+        ahead = 2.0 * speed + 1.0
         s = np.linspace(s_robot, s_robot + ahead, 6)
         pts = np.array([self.path.point_beyond(v) for v in s])
         d = np.diff(pts, axis=0)
         h = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-        return bool(np.ptp(h) > self.params.id_turn_limit) or s_robot + ahead > self.path.length + 1.5
+        return bool(np.ptp(h) > self.config.identification.turn_limit) or s_robot + ahead > self.path.length + 1.5
 
     def _finish_identification(self, t: float) -> None:
-        p = self.params
+        ip = self.config.identification
         self.identifying = False
         self.fcd_hold = False
         self.stats["identification_end_t"] = t
-        tt = np.asarray(self.id_log["t"])
-        F = np.asarray(self.id_log["force"])
-        v = np.asarray(self.id_log["v"])
-        # v(t) = alpha F(t - lag) + beta: the person reacts after a delay (reaction, felt force,
-        # step, estimator); the lag is where the filtered force and speed correlate best
-        best = None
-        if len(tt) > 40:
-            ip = self.config.identification
-            b, a = butter(ip.filter_order, ip.cutoff_hz * 2 * self.dt)
-            F_f, v_f = filtfilt(b, a, F), filtfilt(b, a, v)
-            lags = range(int(round(p.id_max_lag / self.dt)) + 1)
-            corr = [np.corrcoef(F_f[: len(F) - k], v_f[k:])[0, 1] for k in lags]
-            lag = int(np.nanargmax(corr))
-            try:
-                best = identify_alpha_beta(tt[lag:], F[: len(F) - lag], v[lag:], params=ip), lag * self.dt
-            except ValueError:
-                best = None
-        ok = best is not None and p.id_alpha_range[0] <= best[0][0] <= p.id_alpha_range[1] \
-            and p.id_beta_range[0] <= best[0][1] <= p.id_beta_range[1]
-        if not ok:
+        log = {k: np.asarray(v, dtype=float) for k, v in self.id_log.items()}
+        try:
+            v = speed_along(log["t"], log["human"], log["rope"], ip)
+            alpha, beta, _, lag = fit_with_lag(log["t"], log["force"], v, ip.max_lag, ip)
+        except ValueError:  # too short (a turn came early) or the person never walked steadily
             self.stats["identification_failed"] = True
             return
-        (alpha, beta, _), lag = best
+        if not (ip.alpha_range[0] <= alpha <= ip.alpha_range[1] and ip.beta_range[0] <= beta <= ip.beta_range[1]):
+            self.stats["identification_failed"] = True
+            return
         self.alpha, self.beta = alpha, beta
+        self.human_params = (alpha, beta)
         self.stats.update(identified_alpha=alpha, identified_beta=beta, identification_lag=lag)
 
     # ---------------------------------------------------------------- guidance

@@ -98,14 +98,46 @@ class RobotMPCParams:
 
 @dataclass(frozen=True)
 class IdentificationParams:
-    """Adaptive identification of v = alpha*F + beta (paper, Adaptive Parameter Estimation)."""
+    """Adaptive identification of v = alpha*F + beta (paper, Adaptive Parameter Estimation).
 
-    cutoff_hz: float = 1.0  # Butterworth low-pass cut-off
+    The manoeuvre: reel held, the robot's speed regulates the rope tension along a slow ramp
+    F_start -> F_end (robot speed = the person's estimated speed + force_gain * (F_ref - F)),
+    so that the person walks steadily through the force range. A plain speed ramp on the held
+    elastic rope makes quick walkers oscillate and stop (a delayed loop of gain K*alpha).
+    """
+
+    enabled: bool = True  # false: skip the manoeuvre, plan with alpha, beta below
+    alpha: float = 0.019  # m/(s N): used when identification is off or fails
+    beta: float = 0.008  # m/s
+    cutoff_hz: float = 1.0  # Butterworth low-pass cut-off (force, positions)
     filter_order: int = 2
-    F_walk_min: float = 8.0  # samples below this force are not used (standing region)
+    F_walk_min: float = 9.0  # samples below this force are not used (standing region, F_th = 8 N)
     v_walk_min: float = 0.02  # samples slower than this are standing (m/s)
-    accel: float = 0.2  # manoeuvre: robot acceleration (m/s^2)
-    v_hold: float = 0.7  # manoeuvre: cruise speed (m/s)
+    settle_time: float = 0.5  # s: the first this of each walking stretch is not used (start-up)
+    F_start: float = 11.0  # N: tension reference of the manoeuvre, ramped ...
+    F_rate: float = 2.5  # N/s ...
+    F_end: float = 26.0  # N ... up to this, then held
+    force_gain: float = 0.02  # m/s per N of tension error
+    hold_time: float = 1.0  # s at F_end before the manoeuvre ends
+    max_time: float = 12.0  # s, it ends at the latest here (or before a turn of the path)
+    max_lag: float = 0.6  # s: force-to-speed lags searched (reaction delay, felt-force filter, step)
+    alpha_range: tuple[float, float] = (0.004, 0.06)  # a fit outside these is rejected (alpha, beta kept)
+    beta_range: tuple[float, float] = (-0.15, 0.15)
+    turn_limit: float = math.radians(25.0)  # path heading change ahead that ends the manoeuvre
+    lateral_gain: float = 1.5  # path following during the manoeuvre (1/s)
+    yaw_gain: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("alpha", "cutoff_hz", "F_rate", "force_gain", "max_time", "max_lag"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"mpc.identification.{name} must be > 0, got {getattr(self, name)}")
+        if not self.F_walk_min < self.F_start < self.F_end:
+            raise ValueError(f"mpc.identification: need F_walk_min < F_start < F_end, got "
+                             f"{self.F_walk_min}, {self.F_start}, {self.F_end}")
+        for name in ("alpha_range", "beta_range"):
+            lo, hi = getattr(self, name)
+            if not lo < hi:
+                raise ValueError(f"mpc.identification.{name}: expected [low, high] with low < high, got {[lo, hi]}")
 
 
 @dataclass(frozen=True)
