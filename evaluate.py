@@ -13,7 +13,6 @@ so an interrupted run resumes where it stopped when started again with the same 
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import sys
 from pathlib import Path

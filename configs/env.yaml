@@ -17,7 +17,6 @@ robot:
   vy_max: 0.3
   yaw_rate_max: 1.0
   accel_max: [1.0, 1.0, 2.0]
-  mass: 25.6
   drive_force_max: 125.0
   drive_gain: 1000.0
   yaw_torque_max: 40.0

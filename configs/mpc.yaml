@@ -59,7 +59,8 @@ identification:           # manoeuvre + fit of v = alpha F + beta (reel held)
   F_start: 11.0           # N: the robot's speed ramps the tension from F_start ...
   F_rate: 2.5             # N/s ...
   F_end: 26.0             # N ... to F_end, then holds it hold_time
-  force_gain: 0.02        # m/s per N of tension error
+  force_gain: 0.05        # m/s per N of tension error (above any person's alpha) ...
+  force_integral_gain: 0.05  # ... and m/s per N s of its integral
   hold_time: 1.0          # s
   max_time: 12.0          # s, at the latest (a turn of the path ahead ends it earlier)
   max_lag: 0.6            # s: force-to-speed lags searched

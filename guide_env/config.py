@@ -37,7 +37,6 @@ class RobotConfig:
     yaw_rate_max: float = 1.0
     # The env rate-limits commands so that no controller gains from a robot that can jump.
     accel_max: list[float] = field(default_factory=lambda: [1.0, 1.0, 2.0])
-    mass: float = 25.6
     drive_force_max: float = 125.0
     # N per m/s of velocity error: a 50 N pull at 0.5 m/s costs 0.05 m/s (10%).
     drive_gain: float = 1000.0

@@ -33,8 +33,6 @@ class KinematicLaikago:
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
         self.body = pb.loadURDF(URDF, [0, 0, cfg.base_height], flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client)
         n = pb.getNumJoints(self.body, physicsClientId=client)
-        self.mass = sum(pb.getDynamicsInfo(self.body, j, physicsClientId=client)[0] for j in range(-1, n))
-        self.yaw_inertia = pb.getDynamicsInfo(self.body, -1, physicsClientId=client)[2][2]
         for j in range(-1, n):
             pb.changeDynamics(self.body, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=client)
             if j >= 0:

@@ -141,6 +141,7 @@ class MPCController:
         self.fcd_hold = ip.enabled
         self.id_log: dict[str, list] = {"t": [], "force": [], "human": [], "rope": []}
         self.id_vx = 0.0
+        self.id_integral = 0.0  # m/s, the PI's integral term
         self.id_hold_from: float | None = None
         self.stats = {
             "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
@@ -199,12 +200,13 @@ class MPCController:
         if done:
             self._finish_identification(t)
             return None
-        # the robot keeps pace with the person (UKF velocity, robot frame) and corrects the
-        # tension error: the held rope's force follows the slow ramp, the person walks steadily
-        e_body = np.array([c * e[0] + s * e[1], -s * e[0] + c * e[1]])
-        v_h = float(np.asarray(obs["human_velocity"], dtype=float) @ e_body)
+        # PI tension control by the robot's speed, fed forward the prior's walking speed at F_ref:
+        # a proportional gain above alpha damps the person's delayed reaction for any delay
+        # (s + K k_p + K alpha e^{-s tau} has no right-half-plane root when k_p > alpha)
+        err = F_ref - force
+        self.id_integral += ip.force_integral_gain * err * self.dt
         r = self.rp
-        self.id_vx = float(np.clip(v_h + ip.force_gain * (F_ref - force), 0.0, r.vx_max))
+        self.id_vx = float(np.clip(ip.alpha * F_ref + ip.beta + ip.force_gain * err + self.id_integral, 0.0, r.vx_max))
         # follow the path: heading to a point ahead, lateral offset corrected by vy
         aim = self.path.point_beyond(s_robot + 0.6) - pose[:2]
         heading = math.atan2(aim[1], aim[0])

@@ -101,7 +101,7 @@ class IdentificationParams:
     """Adaptive identification of v = alpha*F + beta (paper, Adaptive Parameter Estimation).
 
     The manoeuvre: reel held, the robot's speed regulates the rope tension along a slow ramp
-    F_start -> F_end (robot speed = the person's estimated speed + force_gain * (F_ref - F)),
+    F_start -> F_end (speed = alpha F_ref + beta + PI of the tension error F_ref - F),
     so that the person walks steadily through the force range. A plain speed ramp on the held
     elastic rope makes quick walkers oscillate and stop (a delayed loop of gain K*alpha).
     """
@@ -117,7 +117,8 @@ class IdentificationParams:
     F_start: float = 11.0  # N: tension reference of the manoeuvre, ramped ...
     F_rate: float = 2.5  # N/s ...
     F_end: float = 26.0  # N ... up to this, then held
-    force_gain: float = 0.02  # m/s per N of tension error
+    force_gain: float = 0.05  # m/s per N of tension error (above any person's alpha) ...
+    force_integral_gain: float = 0.05  # ... and m/s per N s of its integral
     hold_time: float = 1.0  # s at F_end before the manoeuvre ends
     max_time: float = 12.0  # s, it ends at the latest here (or before a turn of the path)
     max_lag: float = 0.6  # s: force-to-speed lags searched (reaction delay, felt-force filter, step)
@@ -128,7 +129,7 @@ class IdentificationParams:
     yaw_gain: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("alpha", "cutoff_hz", "F_rate", "force_gain", "max_time", "max_lag"):
+        for name in ("alpha", "cutoff_hz", "F_rate", "force_gain", "force_integral_gain", "max_time", "max_lag"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"mpc.identification.{name} must be > 0, got {getattr(self, name)}")
         if not self.F_walk_min < self.F_start < self.F_end:

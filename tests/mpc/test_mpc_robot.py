@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
 
-from mpc_checks import wall
 from mpc_baseline.params import RobotMPCParams
 from mpc_baseline.robot_mpc import RobotMPC, body_circles
 
