@@ -68,7 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     out: Path = args.out
-    done = {} if args.fresh else load_results(out)
+    if args.fresh and (out / "episodes.jsonl").exists():
+        (out / "episodes.jsonl").unlink()  # its series files are overwritten as episodes finish
+    done = load_results(out)
     env_kwargs: dict[str, Any] = {"scenario": args.scenario, "human": {"model": args.human}}
     jobs = [
         (name, args.seed + k, env_kwargs, args.config, str(out))

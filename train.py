@@ -117,8 +117,9 @@ def _fresh_model(run: Run):
 
 
 def _clone(run: Run, policy, vn, demos, epochs: int, tag: str) -> dict[str, Any]:
-    from agents.imitation import behaviour_clone
     from torch.utils.tensorboard import SummaryWriter
+
+    from agents.imitation import behaviour_clone
 
     c = run.cfg
     train, holdout = demos.split(c.bc.holdout, np.random.default_rng([c.training.seed, 1]))
@@ -150,11 +151,12 @@ def stage_bc(run: Run) -> None:
 
 
 def stage_dagger(run: Run) -> None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
     from agents.demos import concat, load_demos, plan_jobs
     from agents.imitation import dagger_beta
     from agents.ppo import BCRegularisedPPO, save_policy
     from guide_env.fileio import atomic_write_json
-    from stable_baselines3.common.vec_env import VecNormalize
 
     c, t = run.cfg, run.cfg.training
     final = run.dagger / "final"
@@ -193,8 +195,14 @@ def stage_ppo(run: Run) -> int:
 
     from agents.demos import concat, load_demos
     from agents.ppo import (
-        BCRegularisedPPO, TrainingCallback, build_model, checkpoint_dirs, make_vec_env, mpc_reference,
-        normalize_kwargs, save_policy,
+        BCRegularisedPPO,
+        TrainingCallback,
+        build_model,
+        checkpoint_dirs,
+        make_vec_env,
+        mpc_reference,
+        normalize_kwargs,
+        save_policy,
     )
 
     c, args = run.cfg, run.args
@@ -206,9 +214,10 @@ def stage_ppo(run: Run) -> int:
             print(f"ppo: {final} exists, skipped (--resume with a larger --timesteps continues it)")
             return 0
         raise SystemExit(f"ppo: checkpoints exist in {ckpts}; pass --resume to continue them or use a new --out")
-    demos = None
-    if not args.from_scratch:
-        demos = concat([load_demos(p) for p in [run.demos, *sorted(run.dagger.glob("round_*/demos"))] if p.exists()])
+    folders = [p for p in [run.demos, *sorted(run.dagger.glob("round_*/demos"))] if p.exists()]
+    if not folders and not args.from_scratch:
+        raise SystemExit(f"ppo: no demonstrations in {run.demos}; run --stage demos (or use --from-scratch)")
+    demos = concat(load_demos(p) for p in folders) if folders else None  # the BC term, and the MPC's level in TensorBoard
     raw = make_vec_env(c, int(c.ppo.get("n_envs", 1)))
     if existing:
         last = max(existing, key=lambda p: BCRegularisedPPO.load(p / "model.zip", device="cpu").num_timesteps)

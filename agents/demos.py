@@ -16,6 +16,7 @@ tasks (``use_ray=True``; ``ray_address`` joins a cluster).
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import multiprocessing as mp
@@ -67,7 +68,7 @@ class Demos:
             out[i] = acc
         return out.astype(np.float32)
 
-    def split(self, holdout: float, rng: np.random.Generator) -> tuple["Demos", "Demos"]:
+    def split(self, holdout: float, rng: np.random.Generator) -> tuple[Demos, Demos]:
         """(train, held-out) by whole episodes; at least one episode on each side when there are two."""
         ids = np.unique(self.episode)
         n_out = min(len(ids) - 1, max(1, round(holdout * len(ids)))) if len(ids) > 1 else 0
@@ -75,7 +76,7 @@ class Demos:
         mask = np.array([e in out_ids for e in self.episode], dtype=bool)
         return self._subset(~mask), self._subset(mask)
 
-    def _subset(self, mask: np.ndarray) -> "Demos":
+    def _subset(self, mask: np.ndarray) -> Demos:
         keep = set(np.unique(self.episode[mask]).tolist())
         return Demos(self.obs[mask], self.actions[mask], self.rewards[mask], self.episode[mask],
                      [m for m in self.meta if m["episode"] in keep])
@@ -109,16 +110,17 @@ def make_expert(name: str):
 
     base, _ = parse_name(name)
     if base == "mpc":
-        from mpc_baseline.controller import ControllerParams, MPCController
+        from mpc_baseline.controller import MPCController
 
-        return MPCController(params=ControllerParams(identify=False)), dict(REGISTRY["mpc"].env_overrides)
+        mpc = MPCController()
+        off = dataclasses.replace(mpc.config.identification, enabled=False)
+        return MPCController(dataclasses.replace(mpc.config, identification=off)), dict(REGISTRY["mpc"].env_overrides)
     return make_controller(name)
 
 
 def run_episode(job: Job) -> Demos:
     """Run one labelled episode (see the module docstring)."""
     import gymnasium as gym
-
     from gymnasium import spaces
 
     import guide_env  # noqa: F401  (registers GuideDog-v0)

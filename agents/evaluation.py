@@ -52,9 +52,13 @@ def run_episode(name: str, seed: int, env_kwargs: dict[str, Any], config: str | 
     try:
         obs, info = env.reset(seed=seed)
         controller.reset(info["scenario"])
+        human_params = None  # the controller's identified (alpha, beta), forwarded to the UKF on change
         while True:
             action = controller.act(obs)
             env.unwrapped.set_fcd_hold(getattr(controller, "fcd_hold", False) or env.unwrapped.cfg.fcd.hold)
+            if getattr(controller, "human_params", None) not in (None, human_params):
+                human_params = controller.human_params
+                env.unwrapped.set_estimator_human_params(*human_params)
             obs, _, terminated, truncated, step_info = env.step(action)
             if terminated or truncated:
                 break
@@ -206,6 +210,13 @@ def summarise(results: dict[tuple[str, int], EpisodeResult], controllers: list[s
         if np.all(np.isfinite(row)) and len(references) == len(M.REFERENCE_METHODS):
             summary[name]["rci"] = M.fair_rci(references, name, row)
             summary[name]["rci_references"] = sorted(set(references) | {name})
+    mpc = summary.get("mpc", {})
+    for name, entry in summary.items():
+        if name in M.REFERENCE_METHODS or "rci" not in entry or "rci" not in mpc:
+            continue
+        stats = lambda e: {"success_rate": e["success_rate"], "time_to_goal": e["time_to_goal"]["mean"], "rci": e["rci"]}  # noqa: E731
+        verdict = M.comparison_verdict(stats(entry), stats(mpc))
+        entry["verdict"] = {"comparable": verdict.comparable, "more_comfortable": verdict.more_comfortable, "reason": verdict.reason}
     return summary
 
 
@@ -246,6 +257,14 @@ def summary_table(summary: dict[str, Any], meta: dict[str, Any]) -> str:
             f"{_fmt(e.get('time_to_goal'), 1)} | {_fmt(e.get('human_collisions'), 0)}/{_fmt(e.get('robot_collisions'), 0)} | "
             f"{_fmt(e.get('rope_contacts'), 0)} | {_fmt(e.get('solver_failures'), 0)} |"
         )
+    if not any("rci" in e for e in summary.values()):
+        lines += ["", "RCI needs the reference rows: add mpc, elastic and inelastic to --controllers "
+                  "(mpc also gives the planned row)."]
+    for name, e in summary.items():
+        if "verdict" in e:
+            v = e["verdict"]
+            word = "more comfortable than mpc" if v["more_comfortable"] else "not more comfortable than mpc"
+            lines.append(f"- {name}: {word if v['comparable'] else 'not comparable with mpc'} ({v['reason']}).")
     return "\n".join(lines) + "\n"
 
 

@@ -45,7 +45,7 @@ class ObsNormaliser:
         self.clip = float(clip)
 
     @staticmethod
-    def load(path: Path) -> "ObsNormaliser":
+    def load(path: Path) -> ObsNormaliser:
         with open(path, "rb") as f:
             vn = pickle.load(f)
         if not getattr(vn, "norm_obs", False):

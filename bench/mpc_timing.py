@@ -45,9 +45,12 @@ def main(argv: list[str] | None = None) -> int:
     for k in range(args.episodes):
         obs, info = env.reset(seed=args.seed + k)
         controller.reset(info["scenario"])
+        sent = None
         while True:
             action = controller.act(obs)
-            env.unwrapped.set_fcd_hold(controller.fcd_hold)
+            if controller.human_params is not None and controller.human_params != sent:
+                sent = controller.human_params  # as the run loops do: the UKF gets the identified law
+                env.unwrapped.set_estimator_human_params(*sent)
             obs, _, terminated, truncated, step_info = env.step(action)
             if terminated or truncated:
                 break

@@ -29,7 +29,7 @@ human:                    # stage 1: human motion planner
   n_obstacles: 16
   obstacle_spacing: 0.06
   softmin_sharpness: 100.0  # 1/m
-  max_schedule_tries: 5
+  max_schedule_tries: 2     # NLP solves per 5 Hz call at most (p99 time)
   ipopt: {max_iter: 100, tol: 1.0e-06, acceptable_tol: 1.0e-04, acceptable_iter: 5,
           constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps}
 robot:                    # stage 2: robot tracking MPC
@@ -47,23 +47,22 @@ robot:                    # stage 2: robot tracking MPC
   softmin_sharpness: 100.0
   ipopt: {max_iter: 50, tol: 1.0e-06, acceptable_tol: 1.0e-04, acceptable_iter: 5,
           constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps}
-identification:           # manoeuvre + fit of v = alpha F + beta (reel held)
+identification:           # manoeuvre + fit of v = alpha F + beta
   enabled: true           # false: skip it and plan with alpha, beta below
   alpha: 0.019            # m/(s N), used when skipped or when the fit fails
   beta: 0.008             # m/s
-  cutoff_hz: 1.0          # Butterworth low-pass of force and positions
-  filter_order: 2
-  F_walk_min: 9.0         # N: fit samples above this (F_th = 8 N) ...
-  v_walk_min: 0.02        # m/s ... and faster than this ...
-  settle_time: 0.5        # s ... after the first of each walking stretch
-  F_start: 11.0           # N: the robot's speed ramps the tension from F_start ...
-  F_rate: 2.5             # N/s ...
-  F_end: 26.0             # N ... to F_end, then holds it hold_time
-  force_gain: 0.05        # m/s per N of tension error (above any person's alpha) ...
+  settle_time: 1.0        # s the UKF says walking before the ramp and the fit's samples start
+  F_start_rate: 8.0       # N/s: the tension reference rises at this ...
+  F_start: 11.0           # N ... to F_start, held until the person has walked settle_time, ...
+  F_rate: 2.0             # N/s ... then ramps it at F_rate ...
+  F_end: 27.0             # N ... to F_end, then holds it hold_time
+  reel_gain: 1.0          # with the FCD: 1/s per m of reel travel off mid-travel ...
+  reel_integral_gain: 0.3 # ... and 1/s^2 of its integral
+  force_gain: 0.05        # fixed string: m/s per N of tension error (above any alpha) ...
   force_integral_gain: 0.05  # ... and m/s per N s of its integral
   hold_time: 1.0          # s
   max_time: 12.0          # s, at the latest (a turn of the path ahead ends it earlier)
-  max_lag: 0.6            # s: force-to-speed lags searched
+  lags: [0.35, 0.35]      # s: force-to-speed lags searched (on a slow ramp lag and beta trade off: the nominal one)
   alpha_range: [0.004, 0.06]  # a fit outside these keeps alpha, beta above
   beta_range: [-0.15, 0.15]
   turn_limit: 0.4363323129985824  # 25 deg of path heading change ahead ends the manoeuvre

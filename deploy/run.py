@@ -292,6 +292,7 @@ def _loop(
     goal = np.asarray(info.goal, dtype=float)
     applied = np.zeros(4)
     holding = False
+    human_params = None
     deadline = time.monotonic()
     k = 0
     while True:
@@ -315,6 +316,9 @@ def _loop(
             return acted["command"]
 
         cmd = supervisor.guarded(act, m.fcd_age_s, m.loc_age_s)
+        if getattr(controller, "human_params", None) not in (None, human_params):
+            human_params = controller.human_params  # identified (alpha, beta): the UKF's walking model
+            builder.set_human_params(*human_params)
         hold = bool(getattr(controller, "fcd_hold", False))
         if hold != holding and not cmd.stop:
             rig.fcd.hold(hold)  # the controller asks for the reel locked (identification)

@@ -2,7 +2,7 @@
 (stage 2) and the adaptive identification of the force-velocity law."""
 
 from .human_planner import HumanMotionPlanner, HumanPlan, next_state, walking_speed
-from .identification import fit_with_lag, force_reference, identify_alpha_beta, speed_along
+from .identification import fit_displacement, force_reference
 from .params import (
     HumanPlannerParams,
     IdentificationParams,
@@ -25,12 +25,10 @@ __all__ = [
     "RobotMPC",
     "RobotMPCParams",
     "RobotPlan",
-    "fit_with_lag",
+    "fit_displacement",
     "force_reference",
-    "identify_alpha_beta",
     "load_mpc_config",
     "next_state",
     "select_obstacles",
-    "speed_along",
     "walking_speed",
 ]

@@ -35,7 +35,7 @@ from guide_env.controller import ActionScale, ScenarioInfo
 from guide_env.planning import PlannerParams, PlanningError, plan_reference_path
 
 from .human_planner import HumanMotionPlanner, HumanPlan
-from .identification import fit_with_lag, force_reference, speed_along
+from .identification import fit_displacement, force_reference
 from .params import HumanPlannerParams, MPCConfig, RobotMPCParams, load_mpc_config
 from .robot_mpc import RobotMPC, body_circles
 
@@ -54,12 +54,16 @@ class ControllerParams:
     replan_interval: float = 2.0  # at most one replan per this many seconds
     max_planner_failures: int = 3  # failed plans in a row before the safe stop
     max_robot_failures: int = 3  # failed robot solves in a row before the safe stop
-    stop_force_rate: float = 10.0  # N/s, how fast the force eases down in the safe stop ...
+    # N/s the force drops at in the safe stop (over delta_F = 15 N/s: a walking person stops at
+    # once by the jerk rule; slower, they walk on until F < F_th, into the obstacle ahead) ...
+    stop_force_rate: float = 30.0
     stop_force: float = 4.0  # N ... to this, below F_th: the person stands, the rope stays taut
     reposition_speed: float = 0.3  # m/s and rad/s of the safe stop's repositioning
     reposition_yaw_rate: float = 0.6
     plan_obstacle_radius: float = 5.0  # map points within this of the human or robot go to stage 1
     robot_obstacle_radius: float = 1.5  # ... of the robot go to stage 2
+    force_continuity: float = 3.0  # N: plans start from the commanded force while the load cell is this close
+    human_clearance: float = 0.05  # m beyond r_h + r_d kept between the robot and the estimated human
     reel_margin: float = 0.03  # m kept from the reel's travel limits by the planned rope lengths
     fixed_rope_w_l: float = 1.0  # 1/N^2: w_l with a fixed string, ties K dl to dF
     def __post_init__(self) -> None:
@@ -94,8 +98,8 @@ def _robot_mpc(p: RobotMPCParams) -> RobotMPC:
 
 
 class MPCController:
-    """Two-stage MPC guide controller. The run loops read ``fcd_hold`` (reel held), ``human_params``
-    ((alpha, beta) once identified, for the UKF's walking model; None before) and ``stats``."""
+    """Two-stage MPC guide controller. The run loops read ``human_params`` ((alpha, beta) once
+    identified, for the UKF's walking model; None before) and ``stats``."""
 
     name = "mpc"
 
@@ -104,7 +108,6 @@ class MPCController:
             config = load_mpc_config(config or DEFAULT_CONFIG)
         self.config = config
         self.params = params or ControllerParams()
-        self.fcd_hold = False
         self.human_params: tuple[float, float] | None = None
         self.stats: dict[str, Any] = {}
 
@@ -138,11 +141,14 @@ class MPCController:
         self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction", "human", "q")}
         self.timing: dict[str, list[float]] = {"planner": [], "robot": []}
         self.identifying = ip.enabled
-        self.fcd_hold = ip.enabled
-        self.id_log: dict[str, list] = {"t": [], "force": [], "human": [], "rope": []}
+        self.fcd = cfg.traction == "fcd"
+        self.s_mid = 0.5 * (cfg.fcd.s_min + cfg.fcd.s_max)
+        self.id_log: dict[str, list] = {"t": [], "force": [], "s": []}
         self.id_vx = 0.0
         self.id_integral = 0.0  # m/s, the PI's integral term
         self.id_hold_from: float | None = None
+        self.id_ramp_from: float | None = None  # s, when F_ref starts ramping
+        self.id_walk_time = 0.0  # s the UKF has said walking, without a break
         self.stats = {
             "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
             "plans_rejected": 0, "planned_restarts": 0, "safe_stops": 0, "safe_stop_steps": 0,
@@ -183,13 +189,16 @@ class MPCController:
         """One step of the manoeuvre; None when it has just ended (guidance takes this step)."""
         ip = self.config.identification
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        rope = pose[:2] - self.d_cf * np.array([c, s]) - human  # human -> fixed point: the pull
-        e = rope / max(float(np.linalg.norm(rope)), 1e-6)
-        for key, value in (("t", t), ("force", force), ("human", human.copy()), ("rope", e)):
-            self.id_log[key].append(value)
         self.s_h = self.path.project(human, hint_s=self.s_h)
+        if self.id_ramp_from is not None:  # steady walking: the samples of the fit
+            for key, value in (("t", t), ("force", force), ("s", self.s_h)):
+                self.id_log[key].append(value)
         s_robot = self.path.project(pose[:2], hint_s=self.s_h + 1.4)
-        F_ref = float(force_reference(t, ip))
+        walking = float(obs["human_walking"][0]) >= 0.5
+        self.id_walk_time = self.id_walk_time + self.dt if walking else 0.0
+        if self.id_ramp_from is None and self.id_walk_time >= ip.settle_time and force_reference(t, None, ip) >= ip.F_start:
+            self.id_ramp_from = t
+        F_ref = float(force_reference(t, self.id_ramp_from, ip))
         if F_ref >= ip.F_end and self.id_hold_from is None:
             self.id_hold_from = t
         done = (
@@ -200,13 +209,19 @@ class MPCController:
         if done:
             self._finish_identification(t)
             return None
-        # PI tension control by the robot's speed, fed forward the prior's walking speed at F_ref:
-        # a proportional gain above alpha damps the person's delayed reaction for any delay
-        # (s + K k_p + K alpha e^{-s tau} has no right-half-plane root when k_p > alpha)
-        err = F_ref - force
-        self.id_integral += ip.force_integral_gain * err * self.dt
+        # the robot walks at the prior's speed for F_ref, corrected by a PI: with the FCD on the
+        # reel's travel (the FCD holds F_ref, the robot keeps the reel mid-travel); with a fixed
+        # string on the tension (a gain above the person's alpha damps their delayed reaction:
+        # s + K k_p + K alpha e^{-s tau} has no right-half-plane root when k_p > alpha)
+        if self.fcd:
+            err = float(obs["string_length"][0]) - self.s_mid
+            gain, integral_gain, self.F_cmd = -ip.reel_gain, -ip.reel_integral_gain, F_ref
+        else:
+            err = F_ref - force
+            gain, integral_gain, self.F_cmd = ip.force_gain, ip.force_integral_gain, force
+        self.id_integral += integral_gain * err * self.dt
         r = self.rp
-        self.id_vx = float(np.clip(ip.alpha * F_ref + ip.beta + ip.force_gain * err + self.id_integral, 0.0, r.vx_max))
+        self.id_vx = float(np.clip(ip.alpha * F_ref + ip.beta + gain * err + self.id_integral, 0.0, r.vx_max))
         # follow the path: heading to a point ahead, lateral offset corrected by vy
         aim = self.path.point_beyond(s_robot + 0.6) - pose[:2]
         heading = math.atan2(aim[1], aim[0])
@@ -215,9 +230,7 @@ class MPCController:
         yaw_err = math.atan2(math.sin(heading - pose[2]), math.cos(heading - pose[2]))
         vy = float(np.clip(ip.lateral_gain * lateral, -r.vy_max, r.vy_max))
         w = float(np.clip(ip.yaw_gain * yaw_err, -r.omega_max, r.omega_max))
-        # the reel is held: command the measured force so that releasing it is smooth
-        self.F_cmd = force
-        return np.array([self.id_vx, vy, w, force])
+        return np.array([self.id_vx, vy, w, self.F_cmd])
 
     def _turn_ahead(self, s_robot: float, speed: float) -> bool:
         """The path turns within the next 2 s of travel plus a metre, or ends there."""
@@ -231,13 +244,11 @@ class MPCController:
     def _finish_identification(self, t: float) -> None:
         ip = self.config.identification
         self.identifying = False
-        self.fcd_hold = False
         self.stats["identification_end_t"] = t
         log = {k: np.asarray(v, dtype=float) for k, v in self.id_log.items()}
         try:
-            v = speed_along(log["t"], log["human"], log["rope"], ip)
-            alpha, beta, _, lag = fit_with_lag(log["t"], log["force"], v, ip.max_lag, ip)
-        except ValueError:  # too short (a turn came early) or the person never walked steadily
+            alpha, beta, _, lag = fit_displacement(log["t"], log["force"], log["s"], ip.lags, ip)
+        except ValueError:  # too short: a turn came early, or the person never walked steadily
             self.stats["identification_failed"] = True
             return
         if not (ip.alpha_range[0] <= alpha <= ip.alpha_range[1] and ip.beta_range[0] <= beta <= ip.beta_range[1]):
@@ -262,7 +273,7 @@ class MPCController:
             if t0 > self.plan.horizon_s - self.rp.M * self.rp.T:  # the kept plan has run out
                 self._enter_stop()
             else:
-                u = self._track(t0, pose, q)
+                u = self._track(t0, pose, human, q)
                 if u is not None:
                     self.F_cmd = self._planned_force(t0 + self.dt)
                     return np.array([*u, self.F_cmd])
@@ -289,7 +300,7 @@ class MPCController:
         frac_yaw = np.minimum(1.0, k * p.reposition_yaw_rate / max(abs(dyaw), 1e-6))
         ref = np.column_stack([pose[0] + frac * d[0], pose[1] + frac * d[1], pose[2] + frac_yaw * dyaw])
         try:
-            rp = self.robot.solve(pose, ref, self._points_near([pose[:2]], p.robot_obstacle_radius), walking=False)
+            rp = self.robot.solve(pose, ref, self._robot_obstacles(pose, human), walking=False)
         except (ValueError, RuntimeError):
             return np.zeros(3)
         self.timing["robot"].append(rp.solve_time_s)
@@ -308,13 +319,19 @@ class MPCController:
     def _plan(self, t: float, pose: np.ndarray, human: np.ndarray, force: float, q: int) -> None:
         ref = self._reference(self.s_h)
         try:
-            plan = self.planner.plan(human, pose[:2], pose[2], max(force, 0.0), q, ref,
+            # F_0: the force commanded now, not the load cell's, where the FCD delivers it: the
+            # plans then continue one another (no restart from the noisy, lagging measurement,
+            # which made the planned force swing replan to replan)
+            F0 = self.F_cmd if self.fcd and abs(self.F_cmd - force) < self.params.force_continuity else force
+            plan = self.planner.plan(human, pose[:2], pose[2], max(F0, 0.0), q, ref,
                                      self._points_near([human, pose[:2]], self.params.plan_obstacle_radius),
                                      self.alpha, self.beta, target=ref[-1])
             ok = plan.success and self._plan_clear(plan)
             if plan.success and not ok:
+                # kept as the next warm start: stage 1 picks its obstacle points along the warm
+                # start's motion, so the next plan sees the wall this one cut (a reset warm start
+                # holds still and picks the same points every time: rejected for good)
                 self.stats["plans_rejected"] += 1
-                self.planner.reset()  # do not warm-start the next plan from this one
         except (ValueError, RuntimeError):  # e.g. the estimate puts the human on the fixed point
             plan, ok = None, False
         if plan is not None:
@@ -348,17 +365,33 @@ class MPCController:
         """
         g = self.hp.geometry
         slack = 0.5 * g.d_s
-        if np.any(self.grid.clearance(plan.xh[1:]) < g.r_h + g.d_s - slack):
+        need_h, need_d = g.r_h + g.d_s - slack, g.r_d + g.d_s - slack
+        if plan.q[0] == 0:
+            # a person standing inside the margin (the safe stop ends where it can): as the NLP
+            # does, no closer than now; else every plan is rejected and they stand for good
+            need_h = min(need_h, float(self.grid.clearance(plan.xh[:1])[0]) - 0.01)
+            need_d = min(need_d, float(self.grid.clearance(body_circles(plan.xd[0], plan.theta[0], g)).min()) - 0.01)
+        if np.any(self.grid.clearance(plan.xh[1:]) < need_h):
             return False
         circles = body_circles(plan.xd[1:], plan.theta[1:], g).reshape(-1, 2)
-        return bool(np.all(self.grid.clearance(circles) >= g.r_d + g.d_s - slack))
+        return bool(np.all(self.grid.clearance(circles) >= need_d))
 
-    def _track(self, t0: float, pose: np.ndarray, q: int) -> np.ndarray | None:
+    def _robot_obstacles(self, pose: np.ndarray, human: np.ndarray) -> np.ndarray:
+        """Stage 2's points: the map near the robot and a ring round the estimated human, of a
+        radius that keeps the robot's circles r_h + r_d + human_clearance from the person's
+        centre (stage 2 keeps d_s + r_d + r_obs from each point; 16 points: <= 1 cm sag)."""
+        g = self.rp.geometry
+        radius = g.r_h + self.params.human_clearance - g.d_s - g.r_obs + 0.01
+        a = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+        ring = human + radius * np.column_stack([np.cos(a), np.sin(a)])
+        return np.vstack([self._points_near([pose[:2]], self.params.robot_obstacle_radius), ring])
+
+    def _track(self, t0: float, pose: np.ndarray, human: np.ndarray, q: int) -> np.ndarray | None:
         """Stage 2; None when it fails too often (the caller stops)."""
         ref = self.plan.robot_reference(t0, self.rp.M, self.rp.T)
         walking = bool(self.plan.q[min(int(t0 / self.hp.T), self.hp.N)]) or bool(q)
         try:
-            rp = self.robot.solve(pose, ref, self._points_near([pose[:2]], self.params.robot_obstacle_radius), walking)
+            rp = self.robot.solve(pose, ref, self._robot_obstacles(pose, human), walking)
             self.timing["robot"].append(rp.solve_time_s)
             ok = rp.success
         except (ValueError, RuntimeError):

@@ -34,7 +34,9 @@ walking change costs comfort). While a stop is planned, "walk as soon as
 possible" is re-tried every call and taken when feasible and cheaper, so the
 human restarts as early as the geometry allows.
 A planned stop-and-restart (human stands, robot repositions, then walks on) is
-therefore one schedule of the family. At most max_schedule_tries NLPs per call.
+therefore one schedule of the family. At most max_schedule_tries NLPs per call (2: the
+incumbent and walk-asap, or one of them and the next stop schedule in turn; this bounds the
+5 Hz call's time, the previous plan is followed meanwhile).
 
 Obstacles: a fixed number of map points (parameters; padded far away), kept
 d_s + r_h + r_obs from the human, d_s + r_d + r_obs from both robot circles
@@ -189,10 +191,12 @@ class HumanMotionPlanner:
             "human_planner", "ipopt", {"x": ca.vec(W), "f": cost, "g": gexpr, "p": par}, ipopt_options(p.ipopt)
         )
         self._prev: dict[str, np.ndarray] | None = None
+        self._stop_next = 0  # the stop schedule the next call tries first
 
     def reset(self) -> None:
         """Forget the previous plan (new episode)."""
         self._prev = None
+        self._stop_next = 0
 
     # ---- schedules -------------------------------------------------------
     def _bounds(self, q: np.ndarray, F0: float) -> _Bounds | None:
@@ -322,9 +326,16 @@ class HumanMotionPlanner:
         attempt(incumbent if incumbent is not None else asap)
         attempt(asap)
         if not results:  # walking (and the incumbent) infeasible: plan a stop
+            # the tries left go to the stop schedules in turn, resuming where the last call
+            # stopped, so that a bounded call still reaches every one within a few calls
             first = 1 if q0 == 1 else 0
-            for restart in (first + 3, first + 6, N + 1):
-                attempt(self._schedule(q0, first, min(restart, N + 1)))
+            restarts = (first + 3, first + 6, N + 1)
+            for i in range(len(restarts)):
+                if len(tried) >= p.max_schedule_tries:
+                    break
+                k = (self._stop_next + i) % len(restarts)
+                attempt(self._schedule(q0, first, min(restarts[k], N + 1)))
+                self._stop_next = (k + 1) % len(restarts)
 
         if not results:
             return self._fail(t_start, guess, s0, xh0, q0, "no feasible schedule", iterations, len(tried))

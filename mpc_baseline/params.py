@@ -71,7 +71,7 @@ class HumanPlannerParams:
     # (stage 2 keeps the exact clearance)
     obstacle_spacing: float = 0.06
     softmin_sharpness: float = 100.0  # 1/m; the smooth min is conservative by <= log(n)/sharpness
-    max_schedule_tries: int = 5  # NLP solves per plan() at most
+    max_schedule_tries: int = 2  # NLP solves per plan() at most (bounds the p99 solve time)
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
     ipopt: IpoptOptions = field(default_factory=IpoptOptions)
 
@@ -100,28 +100,35 @@ class RobotMPCParams:
 class IdentificationParams:
     """Adaptive identification of v = alpha*F + beta (paper, Adaptive Parameter Estimation).
 
-    The manoeuvre: reel held, the robot's speed regulates the rope tension along a slow ramp
-    F_start -> F_end (speed = alpha F_ref + beta + PI of the tension error F_ref - F),
-    so that the person walks steadily through the force range. A plain speed ramp on the held
-    elastic rope makes quick walkers oscillate and stop (a delayed loop of gain K*alpha).
+    The manoeuvre ramps the rope tension slowly, F_ref: 0 -> F_start (until the person walks)
+    -> F_end, so that the person walks steadily through the force range. With the FCD, the FCD
+    holds F_ref and the robot's speed (alpha F_ref + beta + a PI) keeps the reel mid-travel;
+    with a fixed string the robot's speed regulates the tension (PI on F_ref - F). The paper's
+    speed ramp on the held reel makes quick walkers oscillate and stop: the held elastic rope
+    and the person's delayed reaction are a loop of gain K*alpha, and the person's start is a
+    speed step the robot's acceleration cannot match, so the tension collapses.
     """
 
     enabled: bool = True  # false: skip the manoeuvre, plan with alpha, beta below
     alpha: float = 0.019  # m/(s N): used when identification is off or fails
     beta: float = 0.008  # m/s
-    cutoff_hz: float = 1.0  # Butterworth low-pass cut-off (force, positions)
-    filter_order: int = 2
-    F_walk_min: float = 9.0  # samples below this force are not used (standing region, F_th = 8 N)
-    v_walk_min: float = 0.02  # samples slower than this are standing (m/s)
-    settle_time: float = 0.5  # s: the first this of each walking stretch is not used (start-up)
-    F_start: float = 11.0  # N: tension reference of the manoeuvre, ramped ...
-    F_rate: float = 2.5  # N/s ...
-    F_end: float = 26.0  # N ... up to this, then held
-    force_gain: float = 0.05  # m/s per N of tension error (above any person's alpha) ...
+    # s the UKF says walking before the ramp and the fit's samples start (the UKF catches up with
+    # the person's start; its lag then would bias the walked distance)
+    settle_time: float = 1.0
+    F_start_rate: float = 8.0  # N/s: the tension reference rises at this to F_start, held
+    F_start: float = 11.0  # N   until the person has walked settle_time; then ramped ...
+    F_rate: float = 2.0  # N/s ...
+    F_end: float = 27.0  # N ... up to this, then held
+    reel_gain: float = 1.0  # with the FCD: 1/s per m of reel travel off mid-travel ...
+    reel_integral_gain: float = 0.3  # ... and 1/s^2 of its integral
+    force_gain: float = 0.05  # fixed string: m/s per N of tension error (above any alpha) ...
     force_integral_gain: float = 0.05  # ... and m/s per N s of its integral
     hold_time: float = 1.0  # s at F_end before the manoeuvre ends
     max_time: float = 12.0  # s, it ends at the latest here (or before a turn of the path)
-    max_lag: float = 0.6  # s: force-to-speed lags searched (reaction delay, felt-force filter, step)
+    # s: force-to-speed lags searched (reaction delay, felt-force filter, decision step); on a
+    # slow ramp the lag trades off against beta, so the nominal one: 0.1-0.4 s reaction + 0.1 s
+    # filter + half a 0.2 s step
+    lags: tuple[float, float] = (0.35, 0.35)
     alpha_range: tuple[float, float] = (0.004, 0.06)  # a fit outside these is rejected (alpha, beta kept)
     beta_range: tuple[float, float] = (-0.15, 0.15)
     turn_limit: float = math.radians(25.0)  # path heading change ahead that ends the manoeuvre
@@ -129,12 +136,13 @@ class IdentificationParams:
     yaw_gain: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("alpha", "cutoff_hz", "F_rate", "force_gain", "force_integral_gain", "max_time", "max_lag"):
+        for name in ("alpha", "F_start_rate", "F_rate", "reel_gain", "reel_integral_gain", "force_gain", "force_integral_gain", "max_time"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"mpc.identification.{name} must be > 0, got {getattr(self, name)}")
-        if not self.F_walk_min < self.F_start < self.F_end:
-            raise ValueError(f"mpc.identification: need F_walk_min < F_start < F_end, got "
-                             f"{self.F_walk_min}, {self.F_start}, {self.F_end}")
+        if not 0 < self.F_start < self.F_end:
+            raise ValueError(f"mpc.identification: need 0 < F_start < F_end, got {self.F_start}, {self.F_end}")
+        if not 0 <= self.lags[0] <= self.lags[1]:
+            raise ValueError(f"mpc.identification.lags: expected [low, high] with 0 <= low <= high, got {list(self.lags)}")
         for name in ("alpha_range", "beta_range"):
             lo, hi = getattr(self, name)
             if not lo < hi:

@@ -7,7 +7,17 @@ import numpy as np
 import pytest
 
 import guide_env  # noqa: F401
-from agents.demos import Demos, Job, concat, generate, load_demos, load_shard, plan_jobs, run_episode, save_shard
+from agents.demos import (
+    Demos,
+    Job,
+    concat,
+    generate,
+    load_demos,
+    load_shard,
+    plan_jobs,
+    run_episode,
+    save_shard,
+)
 from agents.learned import flat_space, flatten_observation
 
 SHORT = {"episode": {"time_limit": 1.0}}

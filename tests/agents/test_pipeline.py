@@ -57,7 +57,11 @@ def test_every_stage_then_resume(tmp_path):
     assert train.main([*base, "--stage", "ppo", "--resume", "--timesteps", "256"]) == 0
     assert _steps(final) == 256
 
-    for name in (f"ppo:{final}", f"bc:{out / 'dagger' / 'final'}"):
+    assert train.main([*base, "--stage", "ppo", "--from-scratch"]) == 0
+    scratch = out / "ppo_scratch" / "final"
+    assert _steps(scratch) == 128  # the same PPO budget, without the clone
+
+    for name in (f"ppo:{final}", f"bc:{out / 'dagger' / 'final'}", f"ppo_scratch:{scratch}"):
         controller, overrides = make_controller(name)
         env = gym.make("GuideDog-v0", scenario="corridor", **overrides)
         obs, info = env.reset(seed=1_000_000)

@@ -14,7 +14,8 @@ CONFIG = "configs/ppo.yaml"
 
 
 def _write(tmp_path, edit):
-    data = yaml.safe_load(open(CONFIG))
+    with open(CONFIG) as f:
+        data = yaml.safe_load(f)
     edit(data)
     path = tmp_path / "c.yaml"
     path.write_text(yaml.safe_dump(data))

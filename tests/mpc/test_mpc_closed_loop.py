@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,9 +13,9 @@ import yaml
 from scipy import ndimage
 
 import guide_env  # noqa: F401  (registers GuideDog-v0)
-from guide_env.human import HumanParams
+from guide_env.human import SUBJECT_1, SUBJECT_2, HumanParams
 from guide_env.maps import OccupancyGrid, save_map
-from mpc_baseline.controller import ControllerParams, MPCController
+from mpc_baseline.controller import MPCController
 
 RES = 0.05
 HAIRPIN = {"name": "hairpin", "map": "hairpin_map.yaml", "human_start": [2.0, 1.75, 0.0], "goal": [4.0, 4.45]}
@@ -37,15 +39,28 @@ def write_hairpin(directory: Path) -> Path:
     return path
 
 
+def no_identification() -> MPCController:
+    c = MPCController()
+    c.config = dataclasses.replace(c.config, identification=dataclasses.replace(c.config.identification, enabled=False))
+    return c
+
+
+def forward(env, controller, sent):
+    """What the run loops do: the identified alpha, beta to the UKF."""
+    if controller.human_params is not None and controller.human_params != sent:
+        env.unwrapped.set_estimator_human_params(*controller.human_params)
+    return controller.human_params or sent
+
+
 def run(env, controller, seed: int, tamper=None, max_steps: int | None = None):
     obs, info = env.reset(seed=seed)
     controller.reset(info["scenario"])
-    q, step_info, steps = [], {}, 0
+    q, step_info, steps, sent = [], {}, 0, None
     while max_steps is None or steps < max_steps:
         obs_in = tamper(obs) if tamper else obs
         action = controller.act(obs_in)
         assert action.shape == (4,) and np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1)
-        env.unwrapped.set_fcd_hold(controller.fcd_hold)
+        sent = forward(env, controller, sent)
         obs, _, terminated, truncated, step_info = env.step(action)
         q.append(env.unwrapped.human.q)
         steps += 1
@@ -60,7 +75,7 @@ def test_corridor_episode_succeeds_with_identification():
     info, _, _ = run(env, c, seed=3)
     m = info["metrics"]
     assert m["success"] and m["human_collisions"] == 0 and m["robot_collisions"] == 0
-    assert c.stats["identification_end_t"] > 0 and not c.fcd_hold
+    assert c.stats["identification_end_t"] > 0 and c.human_params is not None
     ps = c.planned_series()
     assert ps["human"].shape == (len(ps["t"]), 2) and np.all(np.diff(ps["t"]) > 0)
     assert np.all((ps["force"] >= 2.0 - 1e-6) & (ps["force"] <= 40.0 + 1e-6))
@@ -68,8 +83,9 @@ def test_corridor_episode_succeeds_with_identification():
 
 def test_hairpin_plans_a_stop_and_restart(tmp_path):
     env = gym.make("GuideDog-v0", scenario=str(write_hairpin(tmp_path)), human={"model": "paper"})
-    c = MPCController(params=ControllerParams(identify=False))
+    c = no_identification()
     info, q, _ = run(env, c, seed=0)
+    assert c.human_params is None and (c.alpha, c.beta) == (0.019, 0.008)  # configs/mpc.yaml's
     m = info["metrics"]
     assert m["success"] and m["human_collisions"] == 0 and m["robot_collisions"] == 0
     # the controller stood the person at the bend and walked them on: a planned stop schedule
@@ -81,7 +97,7 @@ def test_hairpin_plans_a_stop_and_restart(tmp_path):
 
 def test_infeasible_estimate_falls_back_to_a_safe_stop():
     env = gym.make("GuideDog-v0", scenario="corridor")
-    c = MPCController(params=ControllerParams(identify=False))
+    c = no_identification()
 
     def human_in_wall(obs):  # the estimate says the person stands in the wall: no plan is feasible
         obs = dict(obs)
@@ -97,19 +113,28 @@ def test_infeasible_estimate_falls_back_to_a_safe_stop():
     assert np.hypot(command[0], command[1]) <= c.params.reposition_speed + 0.1
 
 
-@pytest.mark.xfail(reason="the held-reel manoeuvre oscillates (stops/restarts): fit is ~20% off alpha", strict=False)
-def test_identification_recovers_the_paper_human():
-    env = gym.make("GuideDog-v0", scenario="corridor", human={"model": "paper"})
+POPULATION = {"model": "population", "alpha_noise": 0.0, "beta_noise": 0.0}
+
+
+@pytest.mark.parametrize("human, truth", [
+    ({"model": "paper"}, (HumanParams.paper().alpha, HumanParams.paper().beta)),
+    ({**POPULATION, "subject_mix": [0.0, 0.0]}, SUBJECT_1),
+    ({**POPULATION, "subject_mix": [1.0, 1.0]}, SUBJECT_2),
+], ids=["paper", "subject1", "subject2"])
+def test_identification_recovers_the_human(human, truth):
+    env = gym.make("GuideDog-v0", scenario="corridor", human=human)
     c = MPCController()
     obs, info = env.reset(seed=0)
     c.reset(info["scenario"])
+    sent = None
     while c.identifying:
         action = c.act(obs)
-        env.unwrapped.set_fcd_hold(c.fcd_hold)
+        sent = forward(env, c, sent)
         obs, *_ = env.step(action)
-    truth = HumanParams.paper()
-    assert abs(c.stats["identified_alpha"] / truth.alpha - 1) < 0.10
-    assert abs(c.stats["identified_beta"] - truth.beta) < 0.02
+    alpha, beta = truth
+    assert abs(c.stats["identified_alpha"] / alpha - 1) < 0.10
+    assert abs(c.stats["identified_beta"] - beta) < 0.02
+    assert c.human_params == (c.stats["identified_alpha"], c.stats["identified_beta"])
 
 
 if __name__ == "__main__":

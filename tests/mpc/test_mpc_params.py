@@ -19,6 +19,9 @@ def test_yaml_mirrors_dataclass_defaults():
         ("human: {Q_t: [1.0]}", r"mpc.human.Q_t: expected a list of 2"),
         ("robot: {geometry: {d_cf: 0.3}}", r"mpc.robot.geometry"),
         ("human: {F_max: .nan}", r"mpc.human.F_max: expected a finite number"),
+        ("identification: {enabled: 1}", r"mpc.identification.enabled: expected true or false"),
+        ("identification: {F_start: 30.0}", r"mpc.identification: need 0 < F_start < F_end"),
+        ("identification: {alpha: 0.0}", r"mpc.identification.alpha must be > 0"),
     ],
 )
 def test_bad_config_names_the_key(tmp_path, text, match):
