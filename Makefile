@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	touch $@
 
 demo: setup
-	$(PY) evaluate.py --controllers baseline --scenario paper_route --episodes 2 --seed 0 --out results/demo
+	$(PY) evaluate.py --controllers mpc,elastic,inelastic --scenario paper_route --episodes 2 --seed 0 --out results/demo
 
 test: test-python test-firmware
 
