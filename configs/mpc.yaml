@@ -29,7 +29,8 @@ human:                    # stage 1: human motion planner
   n_obstacles: 16
   obstacle_spacing: 0.06
   softmin_sharpness: 100.0  # 1/m
-  max_schedule_tries: 2     # NLP solves per 5 Hz call at most (p99 time)
+  max_schedule_tries: 2     # NLP solves per 5 Hz call at most (p99 time) ...
+  probe_max_iter: 40        # ... the second capped at this many IPOPT iterations
   ipopt: {max_iter: 100, tol: 1.0e-06, acceptable_tol: 1.0e-04, acceptable_iter: 5,
           constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps}
 robot:                    # stage 2: robot tracking MPC
@@ -56,10 +57,8 @@ identification:           # manoeuvre + fit of v = alpha F + beta
   F_start: 11.0           # N ... to F_start, held until the person has walked settle_time, ...
   F_rate: 2.0             # N/s ... then ramps it at F_rate ...
   F_end: 27.0             # N ... to F_end, then holds it hold_time
-  reel_gain: 1.0          # with the FCD: 1/s per m of reel travel off mid-travel ...
+  reel_gain: 1.0          # 1/s per m of reel travel off mid-travel ...
   reel_integral_gain: 0.3 # ... and 1/s^2 of its integral
-  force_gain: 0.05        # fixed string: m/s per N of tension error (above any alpha) ...
-  force_integral_gain: 0.05  # ... and m/s per N s of its integral
   hold_time: 1.0          # s
   max_time: 12.0          # s, at the latest (a turn of the path ahead ends it earlier)
   lags: [0.35, 0.35]      # s: force-to-speed lags searched (on a slow ramp lag and beta trade off: the nominal one)

@@ -140,8 +140,11 @@ class MPCController:
         self.last_replan_t = -np.inf
         self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction", "human", "q")}
         self.timing: dict[str, list[float]] = {"planner": [], "robot": []}
-        self.identifying = ip.enabled
         self.fcd = cfg.traction == "fcd"
+        # only the FCD can ramp the tension gently; by the robot's speed alone a fixed string is
+        # a delayed loop of gain K alpha (oscillating on the elastic rope, 270 N on the inelastic
+        # leash in the simulator): there the prior alpha, beta are used
+        self.identifying = ip.enabled and self.fcd
         self.s_mid = 0.5 * (cfg.fcd.s_min + cfg.fcd.s_max)
         self.id_log: dict[str, list] = {"t": [], "force": [], "s": []}
         self.id_vx = 0.0
@@ -209,19 +212,13 @@ class MPCController:
         if done:
             self._finish_identification(t)
             return None
-        # the robot walks at the prior's speed for F_ref, corrected by a PI: with the FCD on the
-        # reel's travel (the FCD holds F_ref, the robot keeps the reel mid-travel); with a fixed
-        # string on the tension (a gain above the person's alpha damps their delayed reaction:
-        # s + K k_p + K alpha e^{-s tau} has no right-half-plane root when k_p > alpha)
-        if self.fcd:
-            err = float(obs["string_length"][0]) - self.s_mid
-            gain, integral_gain, self.F_cmd = -ip.reel_gain, -ip.reel_integral_gain, F_ref
-        else:
-            err = F_ref - force
-            gain, integral_gain, self.F_cmd = ip.force_gain, ip.force_integral_gain, force
-        self.id_integral += integral_gain * err * self.dt
+        # the FCD holds F_ref; the robot walks at the prior's speed for F_ref, corrected by a PI
+        # on the reel's travel off mid-travel
+        err = float(obs["string_length"][0]) - self.s_mid
+        self.id_integral -= ip.reel_integral_gain * err * self.dt
         r = self.rp
-        self.id_vx = float(np.clip(ip.alpha * F_ref + ip.beta + gain * err + self.id_integral, 0.0, r.vx_max))
+        self.id_vx = float(np.clip(ip.alpha * F_ref + ip.beta - ip.reel_gain * err + self.id_integral, 0.0, r.vx_max))
+        self.F_cmd = F_ref
         # follow the path: heading to a point ahead, lateral offset corrected by vy
         aim = self.path.point_beyond(s_robot + 0.6) - pose[:2]
         heading = math.atan2(aim[1], aim[0])
@@ -328,10 +325,8 @@ class MPCController:
                                      self.alpha, self.beta, target=ref[-1])
             ok = plan.success and self._plan_clear(plan)
             if plan.success and not ok:
-                # kept as the next warm start: stage 1 picks its obstacle points along the warm
-                # start's motion, so the next plan sees the wall this one cut (a reset warm start
-                # holds still and picks the same points every time: rejected for good)
                 self.stats["plans_rejected"] += 1
+                self.planner.reset()  # do not warm-start the next plan from this one
         except (ValueError, RuntimeError):  # e.g. the estimate puts the human on the fixed point
             plan, ok = None, False
         if plan is not None:

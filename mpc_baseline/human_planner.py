@@ -51,6 +51,7 @@ which fails the plan.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -187,9 +188,11 @@ class HumanMotionPlanner:
         par = ca.vertcat(*(ca.vec(P[name]) for name in self._order))
         gexpr = ca.vertcat(*blocks)
         self._ng_step = 9
-        self._solver = ca.nlpsol(
-            "human_planner", "ipopt", {"x": ca.vec(W), "f": cost, "g": gexpr, "p": par}, ipopt_options(p.ipopt)
-        )
+        nlp = {"x": ca.vec(W), "f": cost, "g": gexpr, "p": par}
+        self._solver = ca.nlpsol("human_planner", "ipopt", nlp, ipopt_options(p.ipopt))
+        # the second schedule of a call: fewer iterations, so that one call stays bounded
+        probe = dataclasses.replace(p.ipopt, max_iter=min(p.probe_max_iter, p.ipopt.max_iter))
+        self._probe_solver = ca.nlpsol("human_planner_probe", "ipopt", nlp, ipopt_options(probe))
         self._prev: dict[str, np.ndarray] | None = None
         self._stop_next = 0  # the stop schedule the next call tries first
 
@@ -317,7 +320,8 @@ class HumanMotionPlanner:
             bnd = self._bounds(q, F0)
             if bnd is None:
                 return
-            res = self._solve(bnd, base, guess, warm=self._prev if key == self._incumbent_key(q0) else None)
+            res = self._solve(bnd, base, guess, warm=self._prev if key == self._incumbent_key(q0) else None,
+                              probe=len(tried) > 1)
             iterations += res["iterations"]
             if res["success"]:
                 results.append(res)
@@ -408,7 +412,7 @@ class HumanMotionPlanner:
         req = np.stack([np.minimum(self._r_h, d_h), np.minimum(self._r_d, d_d), np.minimum(self._r_rope, d_r)])
         return obs, np.where(mask[None, :], np.maximum(req, 0.0), 0.0), mask
 
-    def _solve(self, bnd: _Bounds, base: dict, guess: np.ndarray, warm: dict | None) -> dict:
+    def _solve(self, bnd: _Bounds, base: dict, guess: np.ndarray, warm: dict | None, probe: bool = False) -> dict:
         p = self.params
         N = p.N
         values = {**base, "q": bnd.q[:N].astype(float)}
@@ -437,8 +441,9 @@ class HumanMotionPlanner:
         if warm is not None:
             args["lam_x0"] = _shift_rows(warm["lam_x"].reshape(N, _NV))
             args["lam_g0"] = _shift_rows(warm["lam_g"].reshape(N, ng))
-        sol = self._solver(**args)
-        stats = self._solver.stats()
+        solver = self._probe_solver if probe else self._solver
+        sol = solver(**args)
+        stats = solver.stats()
         wsol = np.asarray(sol["x"]).reshape(N, _NV)
         Fm = np.concatenate([[base["s0"][0]], wsol[:, 0]])
         q_exact = self._exact_q(bnd.q[0], Fm)

@@ -71,7 +71,11 @@ class HumanPlannerParams:
     # (stage 2 keeps the exact clearance)
     obstacle_spacing: float = 0.06
     softmin_sharpness: float = 100.0  # 1/m; the smooth min is conservative by <= log(n)/sharpness
-    max_schedule_tries: int = 2  # NLP solves per plan() at most (bounds the p99 solve time)
+    # NLP solves per plan() at most, the second capped at probe_max_iter IPOPT iterations: bounds
+    # a call's time (walking solves take 5-16 iterations; an infeasible schedule ran 50-70
+    # before IPOPT gave up; a stop schedule at a hairpin needs 25-40)
+    max_schedule_tries: int = 2
+    probe_max_iter: int = 40
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
     ipopt: IpoptOptions = field(default_factory=IpoptOptions)
 
@@ -101,9 +105,9 @@ class IdentificationParams:
     """Adaptive identification of v = alpha*F + beta (paper, Adaptive Parameter Estimation).
 
     The manoeuvre ramps the rope tension slowly, F_ref: 0 -> F_start (until the person walks)
-    -> F_end, so that the person walks steadily through the force range. With the FCD, the FCD
-    holds F_ref and the robot's speed (alpha F_ref + beta + a PI) keeps the reel mid-travel;
-    with a fixed string the robot's speed regulates the tension (PI on F_ref - F). The paper's
+    -> F_end, so that the person walks steadily through the force range: the FCD holds F_ref
+    and the robot's speed (alpha F_ref + beta + a PI) keeps the reel mid-travel (FCD traction
+    only; with a fixed string the prior alpha, beta are used). The paper's
     speed ramp on the held reel makes quick walkers oscillate and stop: the held elastic rope
     and the person's delayed reaction are a loop of gain K*alpha, and the person's start is a
     speed step the robot's acceleration cannot match, so the tension collapses.
@@ -119,10 +123,8 @@ class IdentificationParams:
     F_start: float = 11.0  # N   until the person has walked settle_time; then ramped ...
     F_rate: float = 2.0  # N/s ...
     F_end: float = 27.0  # N ... up to this, then held
-    reel_gain: float = 1.0  # with the FCD: 1/s per m of reel travel off mid-travel ...
+    reel_gain: float = 1.0  # 1/s per m of reel travel off mid-travel ...
     reel_integral_gain: float = 0.3  # ... and 1/s^2 of its integral
-    force_gain: float = 0.05  # fixed string: m/s per N of tension error (above any alpha) ...
-    force_integral_gain: float = 0.05  # ... and m/s per N s of its integral
     hold_time: float = 1.0  # s at F_end before the manoeuvre ends
     max_time: float = 12.0  # s, it ends at the latest here (or before a turn of the path)
     # s: force-to-speed lags searched (reaction delay, felt-force filter, decision step); on a
@@ -136,7 +138,7 @@ class IdentificationParams:
     yaw_gain: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("alpha", "F_start_rate", "F_rate", "reel_gain", "reel_integral_gain", "force_gain", "force_integral_gain", "max_time"):
+        for name in ("alpha", "F_start_rate", "F_rate", "reel_gain", "reel_integral_gain", "max_time"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"mpc.identification.{name} must be > 0, got {getattr(self, name)}")
         if not 0 < self.F_start < self.F_end:

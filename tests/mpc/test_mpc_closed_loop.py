@@ -113,6 +113,22 @@ def test_infeasible_estimate_falls_back_to_a_safe_stop():
     assert np.hypot(command[0], command[1]) <= c.params.reposition_speed + 0.1
 
 
+def test_stage2_keeps_the_robot_off_the_estimated_human():
+    env = gym.make("GuideDog-v0", scenario="corridor")
+    c = no_identification()
+    _, info = env.reset(seed=0)
+    c.reset(info["scenario"])
+    human = np.array([3.0, 0.2])
+    ring = c._robot_obstacles(np.array([20.0, 20.0, 0.0]), human)  # far from the map: ring only
+    g = c.rp.geometry
+    # a robot circle kept d_s + r_d + r_obs from every ring point, in any direction
+    a = np.linspace(0, 2 * np.pi, 721)
+    for r in np.linspace(0.3, 1.0, 141):
+        centre = human + r * np.column_stack([np.cos(a), np.sin(a)])
+        ok = np.linalg.norm(centre[:, None] - ring[None], axis=2).min(1) >= g.d_s + g.r_d + g.r_obs
+        assert np.all(~ok | (r >= g.r_h + g.r_d + c.params.human_clearance))
+
+
 POPULATION = {"model": "population", "alpha_noise": 0.0, "beta_noise": 0.0}
 
 

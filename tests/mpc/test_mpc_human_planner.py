@@ -106,6 +106,7 @@ def test_narrow_bend_stops_then_restarts(planner):
     for _ in range(60):
         plan = planner.plan(xh, xd, th, F, q, reference(xh), walls, alpha, beta)
         assert plan.success, plan.status
+        assert plan.schedules_tried <= P.max_schedule_tries == 2  # bounded work per 5 Hz call
         check_plan(plan, P, alpha, beta)
         xh, xd, th, F, q = advance(plan)
         executed.append(q)
