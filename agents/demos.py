@@ -102,9 +102,10 @@ def concat(parts: Iterable[Demos]) -> Demos:
 def make_expert(name: str):
     """The labelling controller and its env overrides.
 
-    ``mpc`` runs without its identification manoeuvre (prior alpha, beta), because that
-    manoeuvre holds the reel (``fcd_hold``), which a policy's action cannot ask for: every
-    label must be an action the policy itself could take.
+    ``mpc`` runs without its identification manoeuvre (prior alpha, beta): the demonstrations
+    teach guidance, and the manoeuvre's actions depend on its own fit, which the observation
+    does not show. An expert asking for the reel held (``fcd_hold``) is refused: every label
+    must be an action the policy itself could take.
     """
     from agents.registry import REGISTRY, make_controller, parse_name
 
