@@ -76,25 +76,17 @@ class ControllerParams:
                 raise ValueError(f"ControllerParams.{name} must be > 0, got {getattr(self, name)}")
 
 
-_PLANNERS: dict[HumanPlannerParams, HumanMotionPlanner] = {}
-_ROBOTS: dict[RobotMPCParams, RobotMPC] = {}
+_SOLVERS: dict[tuple[type, object], Any] = {}
 
 
-def _planner(p: HumanPlannerParams) -> HumanMotionPlanner:
-    """One NLP per parameter set and process (building costs ~1 s; episodes reuse it)."""
-    if p not in _PLANNERS:
-        _PLANNERS[p] = HumanMotionPlanner(p)
-    planner = _PLANNERS[p]
-    planner.reset()
-    return planner
-
-
-def _robot_mpc(p: RobotMPCParams) -> RobotMPC:
-    if p not in _ROBOTS:
-        _ROBOTS[p] = RobotMPC(p)
-    mpc = _ROBOTS[p]
-    mpc.reset()
-    return mpc
+def _solver(cls: type, params: object) -> Any:
+    """One solver per class, parameter set and process (building an NLP costs ~1 s; episodes reuse it)."""
+    key = (cls, params)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = cls(params)
+    solver = _SOLVERS[key]
+    solver.reset()
+    return solver
 
 
 class MPCController:
@@ -117,8 +109,8 @@ class MPCController:
         self.info, self.dt = info, float(info.dt)
         self.scale = ActionScale.from_config(cfg)
         self.d_cf = cfg.robot.d_cf
-        self.planner = _planner(self._planner_params(cfg))
-        self.robot = _robot_mpc(self.config.robot)
+        self.planner = _solver(HumanMotionPlanner, self._planner_params(cfg))
+        self.robot = _solver(RobotMPC, self.config.robot)
         self.hp, self.rp = self.planner.params, self.robot.params
         self.grid, self.goal = info.grid, np.asarray(info.goal, dtype=float)
         self.points = info.grid.boundary_points
