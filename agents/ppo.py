@@ -32,7 +32,7 @@ from stable_baselines3.common.vec_env import (
 import guide_env  # noqa: F401  (registers GuideDog-v0)
 from agents.learned import MODEL_FILE, NORM_FILE, flat_space
 from guide_env import metrics as M
-from guide_env.config import load_env_config
+from guide_env.config import build, load_env_config
 from guide_env.fileio import atomic_write
 from guide_env.maps import MapError
 from guide_env.planning import PlanningError
@@ -115,21 +115,6 @@ PPO_KEYS = {
 }
 
 
-def _section(cls, data: Any, name: str):
-    if data is None:
-        return cls()
-    if not isinstance(data, dict):
-        raise ValueError(f"config section {name!r} must be a mapping, got {type(data).__name__}")
-    allowed = set(cls.__dataclass_fields__)
-    unknown = set(data) - allowed
-    if unknown:
-        raise ValueError(f"config section {name!r}: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
-    obj = cls(**data)
-    if hasattr(obj, "train_seeds"):
-        obj.train_seeds = tuple(obj.train_seeds)
-    return obj
-
-
 def load_train_config(path: str | Path) -> TrainConfig:
     """Parse ``configs/ppo.yaml``: the zoo-style ``GuideDog-v0`` section plus the stage sections."""
     data = yaml.safe_load(Path(path).read_text())
@@ -142,9 +127,9 @@ def load_train_config(path: str | Path) -> TrainConfig:
     bad = set(ppo) - PPO_KEYS
     if bad:
         raise ValueError(f"{path}: unknown {ENV_ID} keys {sorted(bad)}; allowed: {sorted(PPO_KEYS)}")
-    cfg = TrainConfig(ppo, _section(TrainingConfig, data.get("training"), "training"), _section(DemoConfig, data.get("demos"), "demos"),
-                      _section(BCConfig, data.get("bc"), "bc"), _section(DaggerConfig, data.get("dagger"), "dagger"),
-                      _section(FinetuneConfig, data.get("finetune"), "finetune"))
+    cfg = TrainConfig(ppo, build(TrainingConfig, data.get("training"), "training."), build(DemoConfig, data.get("demos"), "demos."),
+                      build(BCConfig, data.get("bc"), "bc."), build(DaggerConfig, data.get("dagger"), "dagger."),
+                      build(FinetuneConfig, data.get("finetune"), "finetune."))
     leaked = set(cfg.training.scenarios) & set(HELD_OUT)
     if leaked:
         raise ValueError(f"training.scenarios must not include the held-out {sorted(leaked)}")

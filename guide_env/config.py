@@ -212,6 +212,14 @@ def _coerce(hint: Any, value: Any, name: str) -> Any:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"config key '{name}' must be a list, got {value!r}")
         return [_coerce(item, v, f"{name}[{i}]") for i, v in enumerate(value)]
+    if origin is tuple:
+        items = typing.get_args(hint)
+        variadic = len(items) == 2 and items[1] is Ellipsis
+        if not isinstance(value, (list, tuple)) or (not variadic and len(value) != len(items)):
+            size = "" if variadic else f" of {len(items)}"
+            raise ConfigError(f"config key '{name}' must be a list{size}, got {value!r}")
+        kinds = [items[0]] * len(value) if variadic else items
+        return tuple(_coerce(k, v, f"{name}[{i}]") for i, (k, v) in enumerate(zip(kinds, value)))
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in typing.get_args(hint):
             return None
