@@ -3,7 +3,7 @@
 geometry:                 # shared by both stages
   d_cf: 0.35              # fixed point of the traction device behind the robot centre
   circle_offset: 0.18     # robot circles at +-0.18 m along the body axis
-  r_d: 0.2                # robot circle radius
+  r_d: 0.235              # robot circle radius: covers the Laikago chassis (0.58 x 0.39 m) from +-0.18 m
   r_h: 0.3                # human circle radius
   d_s: 0.1                # safety margin
   r_obs: 0.025            # obstacle point radius: half the grid resolution
@@ -29,6 +29,8 @@ human:                    # stage 1: human motion planner
   n_obstacles: 16
   obstacle_spacing: 0.06
   softmin_sharpness: 100.0  # 1/m
+  w_slack: 10000.0        # per m of clearance given up (soft obstacle rows) ...
+  slack_max: 0.05         # ... at most: half of d_s
   max_schedule_tries: 2     # NLP solves per 5 Hz call at most (p99 time) ...
   probe_max_iter: 40        # ... the second capped at this many IPOPT iterations
   ipopt: {max_iter: 100, tol: 1.0e-06, acceptable_tol: 1.0e-04, acceptable_iter: 5,

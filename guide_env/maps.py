@@ -71,8 +71,8 @@ class OccupancyGrid:
         return out
 
     @functools.cached_property
-    def _clearance_field(self) -> np.ndarray:
-        # Distance from each cell centre to the nearest non-free cell's nearest edge.
+    def clearance_field(self) -> np.ndarray:
+        """Per cell (iy, ix): distance (m) from its centre to the nearest non-free cell's edge."""
         padded = np.pad(self.free, 1, constant_values=False)
         dist = ndimage.distance_transform_edt(padded)[1:-1, 1:-1]
         return np.maximum(dist - 0.5, 0.0) * self.resolution
@@ -83,7 +83,7 @@ class OccupancyGrid:
         h, w = self.shape
         inside = (c[..., 0] >= 0) & (c[..., 0] < w) & (c[..., 1] >= 0) & (c[..., 1] < h)
         out = np.zeros(c.shape[:-1])
-        out[inside] = self._clearance_field[c[..., 1][inside], c[..., 0][inside]]
+        out[inside] = self.clearance_field[c[..., 1][inside], c[..., 0][inside]]
         return out
 
     @functools.cached_property

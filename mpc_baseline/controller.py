@@ -34,7 +34,7 @@ from scipy.spatial import cKDTree
 from guide_env.controller import ActionScale, ScenarioInfo
 from guide_env.planning import PlannerParams, PlanningError, plan_reference_path
 
-from .human_planner import HumanMotionPlanner, HumanPlan
+from .human_planner import HumanMotionPlanner, HumanPlan, next_state
 from .identification import fit_displacement, force_reference
 from .params import HumanPlannerParams, MPCConfig, RobotMPCParams, load_mpc_config
 from .robot_mpc import RobotMPC, body_circles
@@ -66,6 +66,19 @@ class ControllerParams:
     human_clearance: float = 0.05  # m beyond r_h + r_d kept between the robot and the estimated human
     reel_margin: float = 0.03  # m kept from the reel's travel limits by the planned rope lengths
     fixed_rope_w_l: float = 1.0  # 1/N^2: w_l with a fixed string, ties K dl to dF
+    # safe stop: the robot repositions for a straight pull towards the farthest path point the
+    # person can walk to in a line (their disk clear by r_h + half d_s), at most this far ahead
+    sight_lead: float = 2.0
+    reposition_tolerance: float = 0.12  # m (and rad / 2) from that pose before plans resume ...
+    reposition_timeout: float = 4.0  # s ... or after this long repositioning
+    # shield: a walking person whose estimated track over this horizon (reaction delay plus the
+    # 0.2 s decision step) comes within shield_margin of a wall is stopped at once by a force
+    # drop (the transition rule's jerk); then the safe stop repositions
+    shield_horizon: float = 0.5
+    shield_margin: float = 0.03
+    # s of a plan that must keep clear of the whole map for it to be taken; its tail beyond the
+    # first unclear step is cut off (replanning at 5 Hz rarely reaches it)
+    min_valid_plan: float = 1.2
     def __post_init__(self) -> None:
         for name in ("plan_every", "max_planner_failures", "max_robot_failures"):
             if getattr(self, name) < 1:
@@ -122,12 +135,15 @@ class MPCController:
         self.human_params = None
         self.step = 0
         self.plan: HumanPlan | None = None
+        self.plan_valid_s = 0.0  # s of the plan that keeps clear of the whole map
         self.t_plan = 0.0
         self.planner_fail_run = 0
         self.robot_fail_run = 0
         self.robot_u: np.ndarray | None = None  # last successful stage-2 inputs (M, 3)
         self.robot_u_age = 0
         self.stopping = False
+        self.stop_t = 0.0  # s, when the current safe stop began
+        self.stop_target: np.ndarray | None = None  # its reposition pose (x, y, yaw)
         self.F_cmd = 0.0
         self.last_replan_t = -np.inf
         self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction", "human", "q")}
@@ -147,7 +163,7 @@ class MPCController:
         self.stats = {
             "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
             "plans_rejected": 0, "planned_restarts": 0, "safe_stops": 0, "safe_stop_steps": 0,
-            "path_replans": 0, "path_replan_failures": 0,
+            "path_replans": 0, "path_replan_failures": 0, "shield_stops": 0,
             "identification_end_t": 0.0, "identified_alpha": float("nan"), "identified_beta": float("nan"),
             "identification_failed": False, "identification_lag": float("nan"),
         }
@@ -257,33 +273,54 @@ class MPCController:
             self._replan_path(t, human, pose)
         if self.plan is None or (self.step - 1) % p.plan_every == 0:
             self._plan(t, pose, human, force, q)
+        if q and not self.stopping and self._heading_into_wall(human, pose, obs):
+            self.stats["shield_stops"] += 1
+            self._enter_stop(t)
+            self.F_cmd = min(self.F_cmd, p.stop_force)  # the jerk stops the person at their next step
         if self.plan is not None and not self.stopping:
             t0 = t - self.t_plan
-            if t0 > self.plan.horizon_s - self.rp.M * self.rp.T:  # the kept plan has run out
-                self._enter_stop()
+            if t0 > self.plan_valid_s - self.rp.M * self.rp.T:  # the kept plan has run out
+                self._enter_stop(t)
             else:
-                u = self._track(t0, pose, human, q)
+                u = self._track(t0, pose, human, q, t)
                 if u is not None:
                     self.F_cmd = self._planned_force(t0 + self.dt)
                     return np.array([*u, self.F_cmd])
         if self.plan is None or self.stopping:
-            self._enter_stop()
+            self._enter_stop(t)
         self.stats["safe_stop_steps"] += 1
         self.F_cmd = max(min(self.F_cmd, p.stop_force), self.F_cmd - p.stop_force_rate * self.dt)
         return np.array([*self._reposition(pose, human), self.F_cmd])
 
+    def _heading_into_wall(self, human: np.ndarray, pose: np.ndarray, obs: dict[str, np.ndarray]) -> bool:
+        """The shield's test: the estimated track over shield_horizon enters the margin and the
+        person is getting closer to the wall."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        vb = np.asarray(obs["human_velocity"], dtype=float)
+        v = np.array([c * vb[0] - s * vb[1], s * vb[0] + c * vb[1]])
+        track = human + np.linspace(0.0, self.params.shield_horizon, 6)[:, None] * v
+        clear = self.grid.clearance(track)
+        return bool(clear.min() < self.hp.geometry.r_h + self.params.shield_margin and clear[-1] < clear[0])
+
     def _reposition(self, pose: np.ndarray, human: np.ndarray) -> np.ndarray:
         """Safe stop: the human is eased to standing while the robot moves, obstacle-aware (stage 2),
-        to the path a rope length ahead of the human, from where planning can start again (at a
-        bend, where the robot stood when the plans failed is often a pose no plan starts from)."""
-        p, hp = self.params, self.hp
-        lead = 0.5 * (hp.l_min + hp.l_max)
-        anchor = self.path.point_beyond(self.s_h + lead)
-        tangent = self.path.point_beyond(self.s_h + lead + 0.3) - anchor
-        yaw = math.atan2(tangent[1], tangent[0])
-        target = np.array([*(anchor + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])), yaw])
+        to the straight-pull pose of `_sight_pose` (else to the path a rope length ahead of the
+        person), from where planning can start again: at a bend, where the robot stood when the
+        plans failed is often a pose no plan starts from, and a pull across a door jamb walks
+        the person into it."""
+        p = self.params
+        if self.stop_target is None:
+            self.stop_target = self._sight_pose(human)
+        if self.stop_target is None:
+            lead = 0.5 * (self.hp.l_min + self.hp.l_max)
+            anchor = self.path.point_beyond(self.s_h + lead)
+            tangent = self.path.point_beyond(self.s_h + lead + 0.3) - anchor
+            yaw = math.atan2(tangent[1], tangent[0])
+            target = np.array([*(anchor + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])), yaw])
+        else:
+            target = self.stop_target
         d = target[:2] - pose[:2]
-        dyaw = math.atan2(math.sin(yaw - pose[2]), math.cos(yaw - pose[2]))
+        dyaw = math.atan2(math.sin(target[2] - pose[2]), math.cos(target[2] - pose[2]))
         k = np.arange(self.rp.M + 1) * self.rp.T
         frac = np.minimum(1.0, k * p.reposition_speed / max(float(np.linalg.norm(d)), 1e-6))
         frac_yaw = np.minimum(1.0, k * p.reposition_yaw_rate / max(abs(dyaw), 1e-6))
@@ -299,9 +336,104 @@ class MPCController:
             return np.zeros(3)
         return rp.u[0]
 
-    def _enter_stop(self) -> None:
+    def _repositioned(self, t: float, pose: np.ndarray) -> bool:
+        """The safe stop may end: the robot reached its reposition pose, or gave up on it."""
+        p, target = self.params, self.stop_target
+        if target is None or t - self.stop_t >= p.reposition_timeout:
+            return True
+        dyaw = abs(math.atan2(math.sin(target[2] - pose[2]), math.cos(target[2] - pose[2])))
+        return float(np.linalg.norm(target[:2] - pose[:2])) <= p.reposition_tolerance and dyaw <= 2 * p.reposition_tolerance
+
+    def _sight_aim(self, human: np.ndarray, s_h: float, need: float) -> tuple[np.ndarray, float] | None:
+        """The farthest path point within sight_lead of arc s_h that the person's disk reaches in a
+        straight line, clear of the map by ``need``: (point, its arc length), None if none."""
+        for s in np.arange(s_h + self.params.sight_lead, s_h + 0.2, -0.1):
+            aim = self.path.point_beyond(float(s))
+            dist = float(np.linalg.norm(aim - human))
+            if dist < 0.2:
+                continue
+            sweep = human + np.linspace(0.0, 1.0, int(dist / 0.05) + 2)[:, None] * (aim - human)
+            if self.grid.clearance(sweep).min() >= need:
+                return aim, float(s)
+        return None
+
+    def _lean(self, phi: float, s: float) -> float:
+        """Robot yaw offset from the rope angle phi towards the path's heading beyond arc s."""
+        a, b = self.path.point_beyond(s), self.path.point_beyond(s + 0.3)
+        along = math.atan2(b[1] - a[1], b[0] - a[0])
+        return float(np.clip(math.atan2(math.sin(along - phi), math.cos(along - phi)), -self.hp.phi_theta, self.hp.phi_theta))
+
+    def _sight_pose(self, human: np.ndarray) -> np.ndarray | None:
+        """Robot pose (x, y, yaw) for a straight pull: the fixed point on the line from the person
+        to `_sight_aim`'s point, at a rope length the planner allows, the robot's circles and
+        the rope clear of the map; None if there is none."""
+        g, hp = self.hp.geometry, self.hp
+        need_h = min(g.r_h + 0.5 * g.d_s, float(self.grid.clearance(human)) - 0.01)
+        need_d = g.r_d + 0.5 * g.d_s
+        found = self._sight_aim(human, self.s_h, need_h)
+        if found is None:
+            return None
+        aim, s = found
+        e = (aim - human) / np.linalg.norm(aim - human)
+        phi = math.atan2(e[1], e[0])
+        lean = self._lean(phi, s)
+        for l in (0.5 * (hp.l_min + hp.l_max), hp.l_min, hp.l_max):
+            xf = human + l * e
+            rope = human + np.linspace(0.0, 1.0, int(l / 0.05) + 2)[:, None] * (xf - human)
+            if self.grid.clearance(rope).min() < g.rope_clearance:
+                continue
+            for yaw in (phi + lean, phi, phi + 0.5 * lean, phi + math.pi / 6, phi - math.pi / 6,
+                        phi + math.pi / 3, phi - math.pi / 3):
+                xd = xf + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])
+                if self.grid.clearance(body_circles(xd, yaw, g)).min() >= need_d:
+                    return np.array([xd[0], xd[1], yaw])
+        return None
+
+    def _sight_plan(self, human: np.ndarray, pose: np.ndarray, F0: float, q0: int) -> HumanPlan:
+        """A geometric plan: the person is pulled, step by step, towards `_sight_aim`'s point (the
+        direction turning at most phi_F per step, and no faster than the robot can carry the
+        rope's end round), the force ramping from F0 to ref_force
+        below the jerk limit, the rope easing to its middle length, the robot leaning towards
+        the path. It seeds stage 1 when there is no previous plan to shift (near a bend,
+        holding the current state starts IPOPT in the wall)."""
+        hp, p = self.hp, self.params
+        N, T, g = hp.N, hp.T, hp.geometry
+        need = g.r_h + 0.5 * g.d_s
+        fx, fy = pose[0] - self.d_cf * math.cos(pose[2]), pose[1] - self.d_cf * math.sin(pose[2])
+        phi, l = math.atan2(fy - human[1], fx - human[0]), math.hypot(fx - human[0], fy - human[1])
+        th = phi + math.atan2(math.sin(pose[2] - phi), math.cos(pose[2] - phi))
+        F = np.empty(N + 1)
+        out = np.empty((N + 1, 3))  # phi, l, theta
+        xh = np.empty((N + 1, 2))
+        q = np.empty(N + 1, dtype=int)
+        F[0], out[0], xh[0], q[0] = F0, (phi, l, th), human, q0
+        s_h, l_mid = self.s_h, 0.5 * (hp.l_min + hp.l_max)
+        for k in range(N):
+            xh[k + 1] = xh[k] + q[k] * max(0.0, self.alpha * F[k] + self.beta) * T * np.array([math.cos(phi), math.sin(phi)])
+            s_h = self.path.project(xh[k + 1], hint_s=s_h)
+            found = self._sight_aim(xh[k + 1], s_h, need)
+            if found is not None:
+                aim = math.atan2(found[0][1] - xh[k + 1][1], found[0][0] - xh[k + 1][0])
+                # the fixed point swings round the person no faster than the robot walks
+                turn = min(0.9 * hp.phi_F, 0.8 * self.rp.vx_max * T / l)
+                phi += float(np.clip(math.atan2(math.sin(aim - phi), math.cos(aim - phi)), -turn, turn))
+            l += float(np.clip(l_mid - l, -0.05, 0.05))
+            lean = phi + self._lean(phi, s_h + l)
+            th += float(np.clip(math.atan2(math.sin(lean - th), math.cos(lean - th)), -self.rp.omega_max * T, self.rp.omega_max * T))
+            th = phi + float(np.clip(th - phi, -0.95 * hp.phi_theta, 0.95 * hp.phi_theta))
+            F[k + 1] = min(p.ref_force, F[k] + 0.8 * hp.delta_F * T) if F[k] < p.ref_force else max(p.ref_force, F[k] - 0.8 * hp.delta_F * T)
+            F[k + 1] = float(np.clip(F[k + 1], hp.F_min, hp.F_max))
+            q[k + 1] = next_state(int(q[k]), F[k + 1], F[k], hp.F_th, hp.delta_F * T)
+            out[k + 1] = (phi, l, th)
+        e_F = np.column_stack([np.cos(out[:, 0]), np.sin(out[:, 0])])
+        xd = xh + out[:, 1:2] * e_F + self.d_cf * np.column_stack([np.cos(out[:, 2]), np.sin(out[:, 2])])
+        return HumanPlan(F=F[:, None] * e_F, e_F=e_F, l=out[:, 1], theta=out[:, 2], xh=xh, xd=xd, q=q, success=True,
+                         status="line of sight", iterations=0, solve_time_s=0.0, horizon_s=N * T)
+
+    def _enter_stop(self, t: float) -> None:
         if not self.stopping:
             self.stats["safe_stops"] += 1
+            self.stop_t, self.stop_target = t, None
         self.stopping = True
         self.robot_u = None
 
@@ -312,30 +444,35 @@ class MPCController:
             # plans then continue one another (no restart from the noisy, lagging measurement,
             # which made the planned force swing replan to replan)
             F0 = self.F_cmd if self.fcd and abs(self.F_cmd - force) < self.params.force_continuity else force
-            plan = self.planner.plan(human, pose[:2], pose[2], max(F0, 0.0), q, ref,
+            F0 = max(F0, 0.0)
+            sight = None if self.planner.warm else self._sight_plan(human, pose, F0, q)
+            plan = self.planner.plan(human, pose[:2], pose[2], F0, q, ref,
                                      self._points_near([human, pose[:2]], self.params.plan_obstacle_radius),
-                                     self.alpha, self.beta, target=ref[-1])
-            ok = plan.success and self._plan_clear(plan)
+                                     self.alpha, self.beta, target=ref[-1],
+                                     initial=None if sight is None else np.column_stack([np.linalg.norm(sight.F, axis=1), np.unwrap(np.arctan2(sight.e_F[:, 1], sight.e_F[:, 0])), sight.l, sight.theta])[1:])
+            valid_s = self._plan_clear(plan) if plan.success else 0.0
+            ok = valid_s >= self.params.min_valid_plan
             if plan.success and not ok:
                 self.stats["plans_rejected"] += 1
                 self.planner.reset()  # do not warm-start the next plan from this one
+            self.timing["planner"].append(plan.solve_time_s)
         except (ValueError, RuntimeError):  # e.g. the estimate puts the human on the fixed point
             plan, ok = None, False
-        if plan is not None:
-            self.timing["planner"].append(plan.solve_time_s)
         if not ok:
             self._count("planner_failures")
             self.planner_fail_run += 1
             if self.planner_fail_run >= self.params.max_planner_failures:
-                self._enter_stop()
+                self._enter_stop(t)
                 self.planner.reset()
             return
         self.stats["plans"] += 1
         if np.any(plan.q[1:] == 0) and np.any(plan.q[1:] == 1) and plan.q[1:].argmin() < plan.q[1:].argmax():
             self.stats["planned_restarts"] += 1  # stands, then walks on within the horizon
         self.planner_fail_run = 0
+        if self.stopping and not self._repositioned(t, pose):
+            return  # the plan is good, but keep repositioning: it started from the pose that failed
         self.stopping = False
-        self.plan, self.t_plan = plan, t
+        self.plan, self.t_plan, self.plan_valid_s = plan, t, valid_s
         Fm = np.linalg.norm(plan.F, axis=1)
         self.planned["t"].append(t + self.hp.T)
         self.planned["force"].append(float(Fm[1]))
@@ -343,12 +480,14 @@ class MPCController:
         self.planned["human"].append(plan.xh[1].copy())
         self.planned["q"].append(int(plan.q[1]))
 
-    def _plan_clear(self, plan: HumanPlan) -> bool:
-        """The plan keeps the human and the robot's circles clear of the whole map.
+    def _plan_clear(self, plan: HumanPlan) -> float:
+        """Seconds of the plan, from its start, that keep the human and the robot's circles clear
+        of the whole map.
 
         Stage 1 sees only n_obstacles points near its warm start; at a bend a plan can swing
-        the robot through a wall it did not see. Checked on the map's clearance field, with
-        half the safety margin as tolerance (the NLP keeps the full one from the points it saw).
+        the robot through a wall it did not see, mostly late in the horizon. Checked on the
+        map's clearance field, with half the safety margin as tolerance (the NLP keeps the full
+        one from the points it saw).
         """
         g = self.hp.geometry
         slack = 0.5 * g.d_s
@@ -358,10 +497,10 @@ class MPCController:
             # does, no closer than now; else every plan is rejected and they stand for good
             need_h = min(need_h, float(self.grid.clearance(plan.xh[:1])[0]) - 0.01)
             need_d = min(need_d, float(self.grid.clearance(body_circles(plan.xd[0], plan.theta[0], g)).min()) - 0.01)
-        if np.any(self.grid.clearance(plan.xh[1:]) < need_h):
-            return False
-        circles = body_circles(plan.xd[1:], plan.theta[1:], g).reshape(-1, 2)
-        return bool(np.all(self.grid.clearance(circles) >= need_d))
+        ok_h = self.grid.clearance(plan.xh[1:]) >= need_h
+        ok_d = self.grid.clearance(body_circles(plan.xd[1:], plan.theta[1:], g)).min(axis=1) >= need_d
+        bad = np.flatnonzero(~(ok_h & ok_d))
+        return plan.horizon_s if len(bad) == 0 else float(bad[0]) * self.hp.T
 
     def _robot_obstacles(self, pose: np.ndarray, human: np.ndarray) -> np.ndarray:
         """Stage 2's points: the map near the robot and a ring round the estimated human, of a
@@ -373,7 +512,7 @@ class MPCController:
         ring = human + radius * np.column_stack([np.cos(a), np.sin(a)])
         return np.vstack([self._points_near([pose[:2]], self.params.robot_obstacle_radius), ring])
 
-    def _track(self, t0: float, pose: np.ndarray, human: np.ndarray, q: int) -> np.ndarray | None:
+    def _track(self, t0: float, pose: np.ndarray, human: np.ndarray, q: int, t: float) -> np.ndarray | None:
         """Stage 2; None when it fails too often (the caller stops)."""
         ref = self.plan.robot_reference(t0, self.rp.M, self.rp.T)
         walking = bool(self.plan.q[min(int(t0 / self.hp.T), self.hp.N)]) or bool(q)
@@ -393,7 +532,7 @@ class MPCController:
         if self.robot_u is None or self.robot_fail_run >= self.params.max_robot_failures or self.robot_u_age >= len(self.robot_u):
             self.robot_fail_run = 0
             self.robot.reset()
-            self._enter_stop()
+            self._enter_stop(t)
             return None
         return self.robot_u[self.robot_u_age]
 

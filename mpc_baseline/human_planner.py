@@ -38,15 +38,18 @@ therefore one schedule of the family. At most max_schedule_tries NLPs per call (
 incumbent and walk-asap, or one of them and the next stop schedule in turn; this bounds the
 5 Hz call's time, the previous plan is followed meanwhile).
 
-Obstacles: a fixed number of map points (parameters; padded far away), kept
-d_s + r_h + r_obs from the human, d_s + r_d + r_obs from both robot circles
+Obstacles: a fixed number of map points per body (parameters; padded far away; each
+body's nearest to its predicted motion), kept d_s + r_h + r_obs from the human, d_s + r_d + r_obs from both robot circles
 and rope_clearance + r_obs from the rope segment x^f-x^h (exact point-segment
 distance). Per circle and step the clearances enter as one smooth-min
 constraint over the points (see robot_mpc.softmin: conservative, 3x faster
 than one row per point). A point the current configuration violates is relaxed to
 its current distance (no closer, no instant recovery demanded); so is the
 human's committed step to k = 1, unless it truly collides (within r_h + r_obs),
-which fails the plan.
+which fails the plan. The obstacle rows are soft, by at most slack_max (half the safety
+margin d_s, never the body itself) at an exact L1 penalty w_slack: a margin the horizon's
+tail cannot keep no longer makes the whole plan infeasible (IPOPT declared such problems
+locally infeasible at a few mm); the controller checks every plan on the whole map.
 """
 
 from __future__ import annotations
@@ -61,7 +64,8 @@ import numpy as np
 from .params import HumanPlannerParams
 from .robot_mpc import body_circles, finite_array, inflate, ipopt_options, point_segment_distance, select_obstacles, softmin
 
-_NV = 6  # variables per step: F, phi, l, theta, x^h (2)
+_NV = 10  # variables per step: F, phi, l, theta, x^h (2), obstacle slacks (4)
+_NOBS = 4  # obstacle rows per step: human, robot front, robot rear, rope
 
 
 def next_state(q: int, F_next: float, F: float, F_th: float, jump: float) -> int:
@@ -95,8 +99,9 @@ class HumanPlan:
     cost: float = float("nan")
     schedules_tried: int = 0
     horizon_s: float = 3.0  # N * T
-    obstacles: np.ndarray | None = None  # (n_obstacles, 2) the map points planned against
-    clearance: np.ndarray | None = None  # (3, n_obstacles) their clearances: human, robot circles, rope
+    obstacles: np.ndarray | None = None  # (3, n_obstacles, 2) the map points planned against: human, robot circles, rope
+    clearance: np.ndarray | None = None  # (3, n_obstacles) their clearances
+    slack: np.ndarray | None = None  # (N+1,) m of clearance given up at each step (<= slack_max)
 
 
     def robot_reference(self, t0: float, M: int, T: float) -> np.ndarray:
@@ -128,7 +133,7 @@ class HumanMotionPlanner:
         self._r_rope = inflate(g.rope_clearance + g.r_obs, p.obstacle_spacing)
 
         W = ca.SX.sym("w", _NV, N)
-        Fm, phi, ell, th, XH = W[0, :], W[1, :], W[2, :], W[3, :], W[4:6, :]
+        Fm, phi, ell, th, XH, S = W[0, :], W[1, :], W[2, :], W[3, :], W[4:6, :], W[6:10, :]
         P = {
             "xh0": ca.SX.sym("xh0", 2),
             "s0": ca.SX.sym("s0", 4),  # F0, phi0, l0, theta0
@@ -136,7 +141,7 @@ class HumanMotionPlanner:
             "ab": ca.SX.sym("ab", 2),
             "ref": ca.SX.sym("ref", 2, N),  # x^h* for k = 0..N-1
             "target": ca.SX.sym("target", 2),
-            "obs": ca.SX.sym("obs", 2, n),
+            "obs": ca.SX.sym("obs", 2, 3 * n),  # the n points of each body: human, robot, rope
             "r_req": ca.SX.sym("r_req", 3, n),  # required clearances: human, robot, rope
         }
         Fm = ca.horzcat(P["s0"][0], Fm)
@@ -146,7 +151,7 @@ class HumanMotionPlanner:
         XH = ca.horzcat(P["xh0"], XH)
         alpha, beta = P["ab"][0], P["ab"][1]
         Qh, Qt, QF = p.Q_h, p.Q_t, p.Q_F
-        obs = P["obs"]
+        obs_h, obs_d, obs_r = P["obs"][:, :n], P["obs"][:, n:2 * n], P["obs"][:, 2 * n:]
 
         def e(a: ca.SX) -> ca.SX:
             return ca.vertcat(ca.cos(a), ca.sin(a))
@@ -165,15 +170,19 @@ class HumanMotionPlanner:
             xf = xh + ell[k + 1] * ek1
             eth = e(th[k + 1])
             xd = xf + g.d_cf * eth
-            rel = obs - ca.repmat(xh, 1, n)
-            rows = [softmin(ca.sum1(rel**2) , P["r_req"][0, :], p.softmin_sharpness)]
+            rows = [softmin(ca.sum1((obs_h - ca.repmat(xh, 1, n)) ** 2), P["r_req"][0, :], p.softmin_sharpness)]
             for c in (xd + g.circle_offset * eth, xd - g.circle_offset * eth):
-                rows.append(softmin(ca.sum1((obs - ca.repmat(c, 1, n)) ** 2), P["r_req"][1, :], p.softmin_sharpness))
+                rows.append(softmin(ca.sum1((obs_d - ca.repmat(c, 1, n)) ** 2), P["r_req"][1, :], p.softmin_sharpness))
+            rel = obs_r - ca.repmat(xh, 1, n)
             seg = xf - xh
             t = ca.fmin(1, ca.fmax(0, (seg.T @ rel) / (ell[k + 1] ** 2)))
             near = rel - seg @ t
             rows.append(softmin(ca.sum1(near**2), P["r_req"][2, :], p.softmin_sharpness))
-            blocks.append(ca.vertcat(dyn, dF, dphi, phith, *rows))
+            # slacks in units of slack_max: a penalty gradient of w_slack * slack_max, not w_slack,
+            # keeps IPOPT's gradient-based objective scaling from drowning the other costs
+            sigma = p.slack_max * S[:, k]
+            blocks.append(ca.vertcat(dyn, dF, dphi, phith, ca.vertcat(*rows) + sigma))
+            cost += p.w_slack * ca.sum1(sigma) + p.w_slack * 10 * ca.sumsqr(sigma)
 
             ex = XH[:, k] - P["ref"][:, k]
             cost += Qh[0] * ex[0] ** 2 + Qh[1] * ex[1] ** 2
@@ -189,12 +198,18 @@ class HumanMotionPlanner:
         gexpr = ca.vertcat(*blocks)
         self._ng_step = 9
         nlp = {"x": ca.vec(W), "f": cost, "g": gexpr, "p": par}
+        self._g = ca.Function("g", [ca.vec(W), par], [gexpr])
         self._solver = ca.nlpsol("human_planner", "ipopt", nlp, ipopt_options(p.ipopt))
         # the second schedule of a call: fewer iterations, so that one call stays bounded
         probe = dataclasses.replace(p.ipopt, max_iter=min(p.probe_max_iter, p.ipopt.max_iter))
         self._probe_solver = ca.nlpsol("human_planner_probe", "ipopt", nlp, ipopt_options(probe))
         self._prev: dict[str, np.ndarray] | None = None
         self._stop_next = 0  # the stop schedule the next call tries first
+
+    @property
+    def warm(self) -> bool:
+        """A previous plan will warm-start the next call."""
+        return self._prev is not None
 
     def reset(self) -> None:
         """Forget the previous plan (new episode)."""
@@ -258,6 +273,7 @@ class HumanMotionPlanner:
         alpha: float,
         beta: float,
         target: np.ndarray | None = None,
+        initial: np.ndarray | None = None,
     ) -> HumanPlan:
         """Plan forces and robot poses from the current state.
 
@@ -266,7 +282,8 @@ class HumanMotionPlanner:
         estimated state (0 standing, 1 walking); ref_path (N+1, 2) the human's
         reference x^h*_k; obstacles (n, 2) non-free map points, any n (the
         n_obstacles nearest the predicted motion are used); target (2,) the
-        terminal point, ref_path[-1] by default. Never raises on solver failure:
+        terminal point, ref_path[-1] by default; initial (N, 4) the guess of F, phi, l,
+        theta for k = 1..N when there is no previous plan to shift. Never raises on solver failure:
         success=False, and the controller keeps its shifted previous plan.
         """
         t_start = time.perf_counter()
@@ -297,14 +314,15 @@ class HumanMotionPlanner:
         th0 = phi0 + (theta0 - phi0 + np.pi) % (2 * np.pi) - np.pi
         s0 = np.array([F0, phi0, l0, th0])
 
-        guess = self._guess(s0)
+        guess = self._guess(s0, initial)
         # the step to k=1 is committed (F_0, q_0 fixed): fail only on a true collision,
         # a cut into the safety margin is relaxed like the current state's
         xh1 = xh0 + q0 * walking_speed(F0, alpha, beta) * np.array([np.cos(phi0), np.sin(phi0)]) * p.T
         obs, r_req, mask = self._obstacles(obstacles, xh0, xh1, s0, guess, ref)
-        if np.any(mask & (np.linalg.norm(obs - xh1, axis=1) < g.r_h + g.r_obs)):
+        if np.any(mask[0] & (np.linalg.norm(obs[0] - xh1, axis=1) < g.r_h + g.r_obs)):
             return self._fail(t_start, guess, s0, xh0, q0, "committed first step collides", 0, 0)
-        base = {"xh0": xh0, "s0": s0, "ab": np.array([alpha, beta]), "ref": ref[:N], "target": target, "obs": obs, "r_req": r_req}
+        base = {"xh0": xh0, "s0": s0, "ab": np.array([alpha, beta]), "ref": ref[:N], "target": target,
+                "obs": obs.reshape(-1, 2), "r_req": r_req}
 
         asap = self._asap(q0, F0)
         tried: list[tuple[int, ...]] = []
@@ -367,13 +385,22 @@ class HumanMotionPlanner:
             return None
         return np.array(key)
 
-    def _guess(self, s0: np.ndarray) -> np.ndarray:
-        """Initial primal values (N, 4): shifted previous plan, else hold the current state."""
+    def _guess(self, s0: np.ndarray, initial: np.ndarray | None = None) -> np.ndarray:
+        """Initial primal values (N, 4): shifted previous plan, else ``initial``, else hold the
+        current state."""
         p = self.params
         if self._prev is not None:
             w = self._prev["w"][:, :4]
             w = np.vstack([w[1:], w[-1:]])
             # previous angles may sit on another 2*pi branch than the current rope angle
+            shift = 2 * np.pi * np.round((w[0, 1] - s0[1]) / (2 * np.pi))
+            w[:, 1] -= shift
+            w[:, 3] -= shift
+            return w
+        if initial is not None:
+            w = finite_array(initial, (p.N, 4), "initial").copy()
+            w[:, 0] = np.clip(w[:, 0], p.F_min, p.F_max)
+            w[:, 2] = np.clip(w[:, 2], p.l_min, p.l_max)
             shift = 2 * np.pi * np.round((w[0, 1] - s0[1]) / (2 * np.pi))
             w[:, 1] -= shift
             w[:, 3] -= shift
@@ -395,7 +422,10 @@ class HumanMotionPlanner:
         return xh + l[:, None] * e + self.params.geometry.d_cf * np.stack([np.cos(th), np.sin(th)], 1)
 
     def _obstacles(self, points: np.ndarray, xh0: np.ndarray, xh1: np.ndarray, s0: np.ndarray, guess: np.ndarray, ref: np.ndarray):
-        """Select the map points near the predicted motion; relaxed clearances (3, n); real-point mask."""
+        """The n_obstacles map points nearest each body's predicted motion (human, robot
+        circles, rope: one set each, so that a wall by the robot does not use up the points a
+        door jamb by the person needs), (3, n, 2); their relaxed clearances (3, n); real-point
+        masks (3, n)."""
         p, g = self.params, self.params.geometry
         phi = np.concatenate([[s0[1]], guess[:, 1]])
         l = np.concatenate([[s0[2]], guess[:, 2]])
@@ -403,14 +433,17 @@ class HumanMotionPlanner:
         xh = np.vstack([xh0, ref[1:]])
         xd = self._robot(xh, phi, l, th)
         xf = xd - g.d_cf * np.stack([np.cos(th), np.sin(th)], 1)
-        anchors = np.vstack([xh, (xh + xf) / 2, body_circles(xd, th, g).reshape(-1, 2)])
-        obs, mask = select_obstacles(points, anchors, p.n_obstacles, p.obstacle_spacing)
+        rope = (xh[:, None] + np.linspace(0.0, 1.0, 4)[None, :, None] * (xf - xh)[:, None]).reshape(-1, 2)
+        chosen = [select_obstacles(points, anchors, p.n_obstacles, p.obstacle_spacing)
+                  for anchors in (xh, body_circles(xd, th, g).reshape(-1, 2), rope)]
+        obs = np.stack([c[0] for c in chosen])
+        mask = np.stack([c[1] for c in chosen])
         circles0 = body_circles(xd[0], th[0], g)
-        d_h = np.minimum(np.linalg.norm(obs - xh0, axis=1), np.linalg.norm(obs - xh1, axis=1))
-        d_d = np.linalg.norm(obs[:, None, :] - circles0[None], axis=2).min(1)
-        d_r = point_segment_distance(obs, xh0, xf[0])
+        d_h = np.minimum(np.linalg.norm(obs[0] - xh0, axis=1), np.linalg.norm(obs[0] - xh1, axis=1))
+        d_d = np.linalg.norm(obs[1][:, None, :] - circles0[None], axis=2).min(1)
+        d_r = point_segment_distance(obs[2], xh0, xf[0])
         req = np.stack([np.minimum(self._r_h, d_h), np.minimum(self._r_d, d_d), np.minimum(self._r_rope, d_r)])
-        return obs, np.where(mask[None, :], np.maximum(req, 0.0), 0.0), mask
+        return obs, np.where(mask, np.maximum(req, 0.0), 0.0), mask
 
     def _solve(self, bnd: _Bounds, base: dict, guess: np.ndarray, warm: dict | None, probe: bool = False) -> dict:
         p = self.params
@@ -425,11 +458,17 @@ class HumanMotionPlanner:
         Fm = np.concatenate([[base["s0"][0]], w[:, 0]])
         phi = np.concatenate([[base["s0"][1]], w[:, 1]])
         xh = self._rollout(base["xh0"], bnd.q, Fm, phi, *base["ab"])
-        x0 = np.hstack([w, xh[1:]]).ravel()
+        x0 = np.hstack([w, xh[1:], np.zeros((N, _NOBS))])
+        # slacks start at the guess's violations: IPOPT starts feasible in the obstacle rows
+        rows = np.asarray(self._g(x0.ravel(), par)).reshape(N, self._ng_step)[:, 5:]
+        x0[:, 6:] = np.clip(-rows / max(p.slack_max, 1e-9), 0.0, 1.0)
+        x0 = x0.ravel()
 
         inf = np.inf
-        lbx = np.column_stack([bnd.lbF, np.full(N, -inf), np.full(N, p.l_min), np.full(N, -inf), np.full((N, 2), -inf)]).ravel()
-        ubx = np.column_stack([bnd.ubF, np.full(N, inf), np.full(N, p.l_max), np.full(N, inf), np.full((N, 2), inf)]).ravel()
+        lbx = np.column_stack([bnd.lbF, np.full(N, -inf), np.full(N, p.l_min), np.full(N, -inf), np.full((N, 2), -inf),
+                               np.zeros((N, _NOBS))]).ravel()
+        ubx = np.column_stack([bnd.ubF, np.full(N, inf), np.full(N, p.l_max), np.full(N, inf), np.full((N, 2), inf),
+                               np.ones((N, _NOBS))]).ravel()
         ng = self._ng_step
         lbg = np.zeros((N, ng))
         ubg = np.full((N, ng), inf)
@@ -447,6 +486,7 @@ class HumanMotionPlanner:
         wsol = np.asarray(sol["x"]).reshape(N, _NV)
         Fm = np.concatenate([[base["s0"][0]], wsol[:, 0]])
         q_exact = self._exact_q(bnd.q[0], Fm)
+        slack = p.slack_max * wsol[:, 6:].max(axis=1)
         ok = bool(stats["success"]) and np.array_equal(q_exact, bnd.q)
         return {
             "success": ok,
@@ -458,6 +498,7 @@ class HumanMotionPlanner:
             "Fm": Fm,
             "lam_x": np.asarray(sol["lam_x"]).ravel(),
             "lam_g": np.asarray(sol["lam_g"]).ravel(),
+            "slack": slack,
         }
 
     def _exact_q(self, q0: int, Fm: np.ndarray) -> np.ndarray:
@@ -482,7 +523,7 @@ class HumanMotionPlanner:
             F=Fm[:, None] * e_F, e_F=e_F, l=l, theta=theta0 + (th - th0), xh=xh, xd=xd, q=res["q"].copy(),
             success=True, status=res["status"], iterations=iterations,
             solve_time_s=time.perf_counter() - t_start, cost=res["cost"], schedules_tried=tries,
-            horizon_s=self.params.N * self.params.T,
+            horizon_s=self.params.N * self.params.T, slack=np.concatenate([[0.0], res["slack"]]),
         )
 
     def _fail(self, t_start, guess, s0, xh0, q0, status, iterations, tries) -> HumanPlan:

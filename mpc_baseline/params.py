@@ -21,7 +21,7 @@ class RobotGeometry:
 
     d_cf: float = 0.35  # fixed point of the traction device behind the centre (m)
     circle_offset: float = 0.18  # body circles at +-offset along the body axis (m)
-    r_d: float = 0.2  # robot circle radius (m)
+    r_d: float = 0.235  # robot circle radius (m): covers the chassis (0.58 x 0.39 m) from +-0.18 m (0.2 left its corners out)
     r_h: float = 0.3  # human circle radius (m)
     d_s: float = 0.1  # safety margin (m)
     r_obs: float = 0.025  # obstacle point radius: half the grid resolution (m)
@@ -71,6 +71,11 @@ class HumanPlannerParams:
     # (stage 2 keeps the exact clearance)
     obstacle_spacing: float = 0.06
     softmin_sharpness: float = 100.0  # 1/m; the smooth min is conservative by <= log(n)/sharpness
+    # soft obstacle rows: per metre of clearance given up, an exact L1 penalty plus 10x it on
+    # the square, by at most slack_max: half the safety margin d_s, so no slack lets a body
+    # into a wall (a penalty alone has local optima beyond a wall's line of points)
+    w_slack: float = 10000.0
+    slack_max: float = 0.05
     # NLP solves per plan() at most, the second capped at probe_max_iter IPOPT iterations: bounds
     # a call's time (walking solves take 5-16 iterations; an infeasible schedule ran 50-70
     # before IPOPT gave up; a stop schedule at a hairpin needs 25-40)

@@ -204,10 +204,18 @@ class RobotMPC:
         obs, mask = select_obstacles(obstacles, anchors, p.n_obstacles, p.obstacle_spacing)
         d0 = np.linalg.norm(obs[None, :, :] - body_circles(x0[:2], x0[2], p.geometry)[:, None, :], axis=2).min(0)
         r_req = np.where(mask, np.maximum(np.minimum(self._radius, d0), 0.0), 0.0)
+        # the smooth min lies below the true one: where several points are relaxed to their
+        # current distance, u = 0 would violate softmin >= 0; each circle's bound is then its
+        # current smooth min (no closer than now in that measure either)
+        gaps = np.linalg.norm(obs[None, :, :] - body_circles(x0[:2], x0[2], p.geometry)[:, None, :], axis=2) - r_req
+        low = gaps.min(axis=1)
+        now = low - np.log(np.exp(-p.softmin_sharpness * (gaps - low[:, None])).sum(axis=1)) / p.softmin_sharpness
+        lbg = self._lbg.copy()
+        lbg[self._n_dyn:] = np.tile(np.minimum(now, 0.0) - 1e-6, p.M)
         dvec = np.asarray(p.D_walking if walking else (1.0, 1.0, 1.0))
         par = np.concatenate([x0, ref.ravel(), obs.ravel(), r_req, dvec])
 
-        args = {"p": par, "lbx": self._lbx, "ubx": self._ubx, "lbg": self._lbg, "ubg": self._ubg}
+        args = {"p": par, "lbx": self._lbx, "ubx": self._ubx, "lbg": lbg, "ubg": self._ubg}
         if self._warm is None:
             args["x0"] = np.concatenate([np.zeros(3 * M), ref[1:].ravel()])
         else:

@@ -40,21 +40,23 @@ def check_plan(
         step = plan.q[k] * walking_speed(Fm[k], alpha, beta) * eF[k] * p.T
         np.testing.assert_allclose(plan.xh[k + 1], plan.xh[k] + step, atol=1e-9)
     np.testing.assert_allclose(plan.xd, plan.xh + plan.l[:, None] * eF + g.d_cf * eth, atol=1e-9)
-    # clearances against the points planned against (relaxed where the start violated them)
-    req = plan.clearance
+    # clearances against the points planned against (relaxed where the start violated them),
+    # less what the soft rows gave up
+    req, slack = plan.clearance, plan.slack
+    assert slack[0] == 0.0 and np.all(slack <= p.slack_max + TOL)
     for k in range(1, N + 1):
         xf = plan.xd[k] - g.d_cf * eth[k]
-        assert np.all(np.linalg.norm(plan.obstacles - plan.xh[k], axis=1) >= req[0] - TOL)
+        assert np.all(np.linalg.norm(plan.obstacles[0] - plan.xh[k], axis=1) >= req[0] - slack[k] - TOL)
         for c in body_circles(plan.xd[k], plan.theta[k], g):
-            assert np.all(np.linalg.norm(plan.obstacles - c, axis=1) >= req[1] - TOL)
-        assert np.all(point_segment_distance(plan.obstacles, plan.xh[k], xf) >= req[2] - TOL)
+            assert np.all(np.linalg.norm(plan.obstacles[1] - c, axis=1) >= req[1] - slack[k] - TOL)
+        assert np.all(point_segment_distance(plan.obstacles[2], plan.xh[k], xf) >= req[2] - slack[k] - TOL)
     if all_points is None:
         return
     # and against every map point, with the nominal clearances
     r_h, r_d, r_rope = g.d_s + g.r_h + g.r_obs, g.d_s + g.r_d + g.r_obs, g.rope_clearance + g.r_obs
     for k in range(1, N + 1):
-        assert np.linalg.norm(all_points - plan.xh[k], axis=1).min() >= r_h - TOL
+        assert np.linalg.norm(all_points - plan.xh[k], axis=1).min() >= r_h - slack[k] - TOL
         for c in body_circles(plan.xd[k], plan.theta[k], g):
-            assert np.linalg.norm(all_points - c, axis=1).min() >= r_d - TOL
+            assert np.linalg.norm(all_points - c, axis=1).min() >= r_d - slack[k] - TOL
         xf = plan.xd[k] - g.d_cf * eth[k]
-        assert point_segment_distance(all_points, plan.xh[k], xf).min() >= r_rope - TOL
+        assert point_segment_distance(all_points, plan.xh[k], xf).min() >= r_rope - slack[k] - TOL
