@@ -217,7 +217,8 @@ class RobotMPC:
 
         args = {"p": par, "lbx": self._lbx, "ubx": self._ubx, "lbg": lbg, "ubg": self._ubg}
         if self._warm is None:
-            args["x0"] = np.concatenate([np.zeros(3 * M), ref[1:].ravel()])
+            # standing still: feasible by construction (the reference may run through a wall)
+            args["x0"] = np.concatenate([np.zeros(3 * M), np.tile(x0, M)])
         else:
             args.update(self._warm)
         t0 = time.perf_counter()

@@ -16,6 +16,7 @@ import guide_env  # noqa: F401  (registers GuideDog-v0)
 from guide_env.human import SUBJECT_1, SUBJECT_2, HumanParams
 from guide_env.maps import OccupancyGrid, save_map
 from mpc_baseline.controller import MPCController
+from mpc_baseline.robot_mpc import body_circles
 
 RES = 0.05
 HAIRPIN = {"name": "hairpin", "map": "hairpin_map.yaml", "human_start": [2.0, 1.75, 0.0], "goal": [4.0, 4.45]}
@@ -155,3 +156,42 @@ def test_identification_recovers_the_human(human, truth):
 
 if __name__ == "__main__":
     print(write_hairpin(Path(__file__).resolve().parents[2] / "configs" / "scenarios"))
+
+
+def _reset_on(scenario: str) -> MPCController:
+    env = gym.make("GuideDog-v0", scenario=scenario)
+    c = no_identification()
+    _, info = env.reset(seed=0)
+    c.reset(info["scenario"])
+    return c
+
+
+def test_sight_pose_is_a_straight_pull_clear_of_the_map():
+    c = _reset_on("doorway")
+    g = c.hp.geometry
+    for s in np.linspace(0.5, c.path.length - 1.5, 8):
+        c.s_h = float(s)
+        human = c.path.point_at(s)
+        pose = c._sight_pose(human)
+        assert pose is not None
+        xf = pose[:2] - c.d_cf * np.array([np.cos(pose[2]), np.sin(pose[2])])
+        rope = human + np.linspace(0, 1, 30)[:, None] * (xf - human)
+        assert c.grid.clearance(rope).min() >= g.rope_clearance
+        assert c.grid.clearance(body_circles(pose[:2], pose[2], g)).min() >= g.r_d + 0.5 * g.d_s
+        phi = np.arctan2(*(xf - human)[::-1])
+        assert abs(np.angle(np.exp(1j * (pose[2] - phi)))) <= c.hp.phi_theta + 1e-9
+        assert c.hp.l_min - 1e-9 <= np.linalg.norm(xf - human) <= c.hp.l_max + 1e-9
+
+
+def test_shield_sees_a_person_walking_into_a_wall():
+    c = _reset_on("corridor")
+    free_point = c.path.point_at(2.0)
+    wall = c.points[np.argmin(np.linalg.norm(c.points - free_point, axis=1))]
+    away = (free_point - wall) / np.linalg.norm(free_point - wall)
+    human = wall + 0.45 * away
+    pose = np.array([*(human + 1.4 * np.array([away[1], -away[0]])), 0.3])
+    obs = {}
+    for velocity, expected in ((-0.5 * away, True), (0.5 * np.array([away[1], -away[0]]), False), (0.5 * away, False)):
+        c_, s_ = np.cos(pose[2]), np.sin(pose[2])
+        obs["human_velocity"] = np.array([c_ * velocity[0] + s_ * velocity[1], -s_ * velocity[0] + c_ * velocity[1]])
+        assert c._heading_into_wall(human, pose, obs) is expected

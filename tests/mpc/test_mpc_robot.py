@@ -76,6 +76,22 @@ def test_keeps_body_circles_clear_of_obstacles(mpc):
     assert x[0] > 1.0  # it got past the post
 
 
+def test_inside_the_margin_of_a_wall_it_stays_feasible_and_gets_no_closer(mpc):
+    """Many wall points relaxed to their current distance: u = 0 must stay feasible (the
+    smooth min lies below the true minimum), and a reference into the wall is not followed."""
+    mpc.reset()
+    g = P.geometry
+    wall = np.column_stack([np.linspace(-2, 2, 81), np.full(81, 0.3)])
+    x = np.array([0.0, 0.0, 0.0])  # circles 0.3 m from the wall: inside d_s + r_d + r_obs
+    start = np.linalg.norm(wall[None] - body_circles(x[:2], x[2], g)[:, None], axis=2).min()
+    for _ in range(10):
+        ref = np.tile([0.0, 0.5, 0.0], (P.M + 1, 1))
+        plan = mpc.solve(x, ref, wall, walking=False)
+        assert plan.success, plan.status
+        x = plan.x[1]
+        assert np.linalg.norm(wall[None] - body_circles(x[:2], x[2], g)[:, None], axis=2).min() >= start - 0.005
+
+
 def test_bad_inputs_raise(mpc):
     with pytest.raises(ValueError, match="ref"):
         mpc.solve(np.zeros(3), np.zeros((3, 3)), np.zeros((0, 2)), True)
