@@ -255,6 +255,12 @@ def stage_ppo(run: Run) -> int:
     print(f"ppo: {model.num_timesteps} steps, {steps_per_s:.0f} env steps/s (this session)")
     save_policy(final, model, vn)
     vn.close()
+    from agents.curves import plot_learning_curves
+
+    try:
+        print(f"ppo: learning curves in {plot_learning_curves(run.root, name=run.ppo.name)}")
+    except ValueError as e:  # a run too short to finish an episode
+        print(f"ppo: no learning curves: {e}")
     return 0
 
 
