@@ -64,6 +64,8 @@ def plot_learning_curves(run_dir: str | Path, out: str | Path | None = None, nam
                 steps, v = series[tag]
                 label = tag.split("_", 1)[1] if key == "success" else "ppo"
                 ax.plot(steps, _smooth(v), lw=1.2, label=label)
+        if not any(tag in series for tag in tags):  # comfort is logged for finished episodes only
+            ax.text(0.5, 0.6, "no successful episode", ha="center", transform=ax.transAxes, color="0.4")
         ref = series.get(f"ref/mpc_{key}")
         if ref is not None and np.isfinite(ref[1]).any():
             ax.axhline(float(np.nanmean(ref[1])), color="k", ls="--", lw=1, label="mpc (demos)")

@@ -16,7 +16,11 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-@pytest.mark.parametrize("name", ["ppo", "bc"])
+SCRATCH = PRETRAINED.parent / "ppo_scratch"
+
+
+@pytest.mark.parametrize("name", ["ppo", "bc", pytest.param("ppo_scratch", marks=pytest.mark.skipif(
+    not (SCRATCH / "model.zip").exists(), reason=f"no {SCRATCH}"))])
 def test_shipped_policy_acts_deterministically(name):
     controller, overrides = make_controller(name)
     actions = []
@@ -37,8 +41,11 @@ def test_shipped_policy_acts_deterministically(name):
     np.testing.assert_array_equal(actions[0], actions[1])
 
 
-def test_shipped_folder_is_complete_and_small():
-    files = {p.name for p in PRETRAINED.iterdir()}
+@pytest.mark.parametrize("folder", [PRETRAINED, SCRATCH])
+def test_shipped_folder_is_complete_and_small(folder):
+    if not folder.exists():
+        pytest.skip(f"no {folder}")
+    files = {p.name for p in folder.iterdir()}
     assert {"model.zip", "vecnormalize.pkl", "ppo.yaml", "command.txt"} <= files
-    size = sum(p.stat().st_size for p in PRETRAINED.rglob("*") if p.is_file())
+    size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
     assert size < 5 * 2**20

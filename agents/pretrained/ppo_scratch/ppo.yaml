@@ -1,0 +1,63 @@
+# Learned guide controllers (train.py). The GuideDog-v0 section has rl-baselines3-zoo's shape
+# (policy_kwargs and normalize as mappings, not strings); the other sections are the
+# imitation stages. Sized for the shipped model on a 2-core machine (~60-90 min in all).
+GuideDog-v0:
+  n_envs: 2
+  n_timesteps: 300000
+  policy: MlpPolicy
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: {pi: [128, 128], vf: [128, 128]}
+    activation_fn: tanh
+    log_std_init: -1.0
+  normalize: {norm_obs: true, norm_reward: false, clip_obs: 10.0}
+  env_kwargs: {traction: fcd}
+
+training:
+  scenarios: [corridor, l_turn, doorway, random_office]  # paper_route is never trained on
+  train_seeds: [0, 100000]        # episode seeds of training, demos and DAgger
+  office_pool: 8                  # random_office maps per training env
+  eval_seed: 1000000              # held-out evaluation seeds start here
+  eval_scenarios: [corridor, l_turn, doorway]
+  eval_episodes: 4
+  eval_controllers: [mpc, elastic, inelastic]   # the fair RCI needs these reference rows
+  seed: 0
+  checkpoint_every: 20000
+  keep_checkpoints: 2
+  workers: 2
+
+demos:
+  expert: mpc                     # the MPC without its reel-holding identification manoeuvre
+  episodes: 36
+  episodes_per_shard: 1
+  scenarios: [corridor, l_turn, doorway]   # the MPC runs ~15 steps/s on random_office
+
+bc:
+  epochs: 40
+  batch_size: 256
+  learning_rate: 0.001
+  vf_coef: 0.5
+  holdout: 0.1
+  min_log_std: -1.6
+
+dagger:
+  rounds: 2
+  episodes: 10
+  beta: 0.0
+  beta_decay: 0.5
+  epochs: 20
+  time_limit: 60.0
+
+finetune:
+  bc_coef: 1.0
+  bc_decay_steps: 150000
+  bc_batch_size: 256
