@@ -15,8 +15,10 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[dev]'
 	touch $@
 
+# Seeds 16-18: the inelastic leash fails 70 % of paper_route episodes, and comfort is compared
+# only on seeds every method finished (seeds 0-1 leave none); 16 and 18 are two such seeds.
 demo: setup
-	$(PY) evaluate.py --controllers mpc,elastic,inelastic --scenario paper_route --episodes 2 --seed 0 --out results/demo
+	$(PY) evaluate.py --controllers mpc,elastic,inelastic --scenario paper_route --episodes 3 --seed 16 --out results/demo
 
 test: test-python test-firmware
 
