@@ -32,6 +32,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from guide_env.controller import ActionScale, ScenarioInfo
+from guide_env.estimation import wrap_angle
 from guide_env.planning import PlannerParams, PlanningError, plan_reference_path
 
 from .human_planner import HumanMotionPlanner, HumanPlan, next_state
@@ -232,7 +233,7 @@ class MPCController:
         heading = math.atan2(aim[1], aim[0])
         near = self.path.point_beyond(s_robot) - pose[:2]
         lateral = -s * near[0] + c * near[1]
-        yaw_err = math.atan2(math.sin(heading - pose[2]), math.cos(heading - pose[2]))
+        yaw_err = float(wrap_angle(heading - pose[2]))
         vy = float(np.clip(ip.lateral_gain * lateral, -r.vy_max, r.vy_max))
         w = float(np.clip(ip.yaw_gain * yaw_err, -r.omega_max, r.omega_max))
         return np.array([self.id_vx, vy, w, self.F_cmd])
@@ -320,7 +321,7 @@ class MPCController:
         else:
             target = self.stop_target
         d = target[:2] - pose[:2]
-        dyaw = math.atan2(math.sin(target[2] - pose[2]), math.cos(target[2] - pose[2]))
+        dyaw = float(wrap_angle(target[2] - pose[2]))
         k = np.arange(self.rp.M + 1) * self.rp.T
         frac = np.minimum(1.0, k * p.reposition_speed / max(float(np.linalg.norm(d)), 1e-6))
         frac_yaw = np.minimum(1.0, k * p.reposition_yaw_rate / max(abs(dyaw), 1e-6))
@@ -341,7 +342,7 @@ class MPCController:
         p, target = self.params, self.stop_target
         if target is None or t - self.stop_t >= p.reposition_timeout:
             return True
-        dyaw = abs(math.atan2(math.sin(target[2] - pose[2]), math.cos(target[2] - pose[2])))
+        dyaw = abs(float(wrap_angle(target[2] - pose[2])))
         return float(np.linalg.norm(target[:2] - pose[:2])) <= p.reposition_tolerance and dyaw <= 2 * p.reposition_tolerance
 
     def _sight_aim(self, human: np.ndarray, s_h: float, need: float) -> tuple[np.ndarray, float] | None:
@@ -361,7 +362,7 @@ class MPCController:
         """Robot yaw offset from the rope angle phi towards the path's heading beyond arc s."""
         a, b = self.path.point_beyond(s), self.path.point_beyond(s + 0.3)
         along = math.atan2(b[1] - a[1], b[0] - a[0])
-        return float(np.clip(math.atan2(math.sin(along - phi), math.cos(along - phi)), -self.hp.phi_theta, self.hp.phi_theta))
+        return float(np.clip(wrap_angle(along - phi), -self.hp.phi_theta, self.hp.phi_theta))
 
     def _sight_pose(self, human: np.ndarray) -> np.ndarray | None:
         """Robot pose (x, y, yaw) for a straight pull: the fixed point on the line from the person
@@ -389,19 +390,19 @@ class MPCController:
                     return np.array([xd[0], xd[1], yaw])
         return None
 
-    def _sight_plan(self, human: np.ndarray, pose: np.ndarray, F0: float, q0: int) -> HumanPlan:
-        """A geometric plan: the person is pulled, step by step, towards `_sight_aim`'s point (the
-        direction turning at most phi_F per step, and no faster than the robot can carry the
-        rope's end round), the force ramping from F0 to ref_force
-        below the jerk limit, the rope easing to its middle length, the robot leaning towards
-        the path. It seeds stage 1 when there is no previous plan to shift (near a bend,
-        holding the current state starts IPOPT in the wall)."""
+    def _sight_guess(self, human: np.ndarray, pose: np.ndarray, F0: float, q0: int) -> np.ndarray:
+        """Stage 1's initial guess (N, 4: F, phi, l, theta for k = 1..N) when there is no previous
+        plan to shift (near a bend, holding the current state starts IPOPT in the wall): the
+        person pulled step by step towards `_sight_aim`'s point (the direction turning at most
+        phi_F per step, and no faster than the robot can carry the rope's end round), the force
+        ramping from F0 to ref_force below the jerk limit, the rope easing to its middle length,
+        the robot leaning towards the path."""
         hp, p = self.hp, self.params
         N, T, g = hp.N, hp.T, hp.geometry
         need = g.r_h + 0.5 * g.d_s
         fx, fy = pose[0] - self.d_cf * math.cos(pose[2]), pose[1] - self.d_cf * math.sin(pose[2])
         phi, l = math.atan2(fy - human[1], fx - human[0]), math.hypot(fx - human[0], fy - human[1])
-        th = phi + math.atan2(math.sin(pose[2] - phi), math.cos(pose[2] - phi))
+        th = phi + float(wrap_angle(pose[2] - phi))
         F = np.empty(N + 1)
         out = np.empty((N + 1, 3))  # phi, l, theta
         xh = np.empty((N + 1, 2))
@@ -416,19 +417,16 @@ class MPCController:
                 aim = math.atan2(found[0][1] - xh[k + 1][1], found[0][0] - xh[k + 1][0])
                 # the fixed point swings round the person no faster than the robot walks
                 turn = min(0.9 * hp.phi_F, 0.8 * self.rp.vx_max * T / l)
-                phi += float(np.clip(math.atan2(math.sin(aim - phi), math.cos(aim - phi)), -turn, turn))
+                phi += float(np.clip(wrap_angle(aim - phi), -turn, turn))
             l += float(np.clip(l_mid - l, -0.05, 0.05))
             lean = phi + self._lean(phi, s_h + l)
-            th += float(np.clip(math.atan2(math.sin(lean - th), math.cos(lean - th)), -self.rp.omega_max * T, self.rp.omega_max * T))
+            th += float(np.clip(wrap_angle(lean - th), -self.rp.omega_max * T, self.rp.omega_max * T))
             th = phi + float(np.clip(th - phi, -0.95 * hp.phi_theta, 0.95 * hp.phi_theta))
             F[k + 1] = min(p.ref_force, F[k] + 0.8 * hp.delta_F * T) if F[k] < p.ref_force else max(p.ref_force, F[k] - 0.8 * hp.delta_F * T)
             F[k + 1] = float(np.clip(F[k + 1], hp.F_min, hp.F_max))
             q[k + 1] = next_state(int(q[k]), F[k + 1], F[k], hp.F_th, hp.delta_F * T)
             out[k + 1] = (phi, l, th)
-        e_F = np.column_stack([np.cos(out[:, 0]), np.sin(out[:, 0])])
-        xd = xh + out[:, 1:2] * e_F + self.d_cf * np.column_stack([np.cos(out[:, 2]), np.sin(out[:, 2])])
-        return HumanPlan(F=F[:, None] * e_F, e_F=e_F, l=out[:, 1], theta=out[:, 2], xh=xh, xd=xd, q=q, success=True,
-                         status="line of sight", iterations=0, solve_time_s=0.0, horizon_s=N * T)
+        return np.column_stack([F, out])[1:]
 
     def _enter_stop(self, t: float) -> None:
         if not self.stopping:
@@ -445,11 +443,10 @@ class MPCController:
             # which made the planned force swing replan to replan)
             F0 = self.F_cmd if self.fcd and abs(self.F_cmd - force) < self.params.force_continuity else force
             F0 = max(F0, 0.0)
-            sight = None if self.planner.warm else self._sight_plan(human, pose, F0, q)
             plan = self.planner.plan(human, pose[:2], pose[2], F0, q, ref,
                                      self._points_near([human, pose[:2]], self.params.plan_obstacle_radius),
                                      self.alpha, self.beta, target=ref[-1],
-                                     initial=None if sight is None else np.column_stack([np.linalg.norm(sight.F, axis=1), np.unwrap(np.arctan2(sight.e_F[:, 1], sight.e_F[:, 0])), sight.l, sight.theta])[1:])
+                                     initial=None if self.planner.warm else self._sight_guess(human, pose, F0, q))
             valid_s = self._plan_clear(plan) if plan.success else 0.0
             ok = valid_s >= self.params.min_valid_plan
             if plan.success and not ok:
