@@ -70,17 +70,17 @@ def bench_robot(steps: int, params: RobotMPCParams) -> dict:
     mpc = RobotMPC(params)
     walls = corridor(0.75)  # body circles need 0.325 m: the walls are active on the bends
     M, T = params.M, params.T
-    x = np.array([0.0, 0.0, 0.0])
+    x, u = np.array([0.0, 0.0, 0.0]), np.zeros(3)
     times, iters, fails = [], [], 0
     for i in range(steps):
         xs = 0.6 * T * (i + np.arange(M + 1))
         ys = centre(xs)
         yaw = np.arctan(0.16 * np.cos(0.4 * xs))
-        plan = mpc.solve(x, np.column_stack([xs, ys, yaw]), walls, walking=True)
+        plan = mpc.solve(x, np.column_stack([xs, ys, yaw]), walls, walking=True, u_prev=u)
         times.append(plan.solve_time_s)
         iters.append(plan.iterations)
         fails += not plan.success
-        x = plan.x[1]
+        x, u = plan.x[1], plan.u[0]
     return stats(times, iters, fails)
 
 

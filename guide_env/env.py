@@ -245,10 +245,15 @@ class GuideEnv(gym.Env):
         self.human_xy = np.array(pos[:2])
         return tension
 
+    def _touches_wall(self, body: int) -> bool:
+        # PyBullet also reports points up to its contact threshold (2 cm) apart: only a
+        # distance <= 0 is touching
+        points = pb.getContactPoints(bodyA=body, physicsClientId=self.client)
+        return any(cp[2] in self._wall_ids and cp[8] <= 0.0 for cp in points)
+
     def _check_contacts(self) -> dict[str, bool]:
         c = self.client
-        robot_hit = any(cp[2] in self._wall_ids for cp in pb.getContactPoints(bodyA=self.robot.body, physicsClientId=c))
-        human_hit = any(cp[2] in self._wall_ids for cp in pb.getContactPoints(bodyA=self.human_body, physicsClientId=c))
+        robot_hit, human_hit = self._touches_wall(self.robot.body), self._touches_wall(self.human_body)
         x, y, yaw = self.robot.pose()
         gap = np.linalg.norm(body_circles(x, y, yaw, self.cfg.robot) - self.human_xy, axis=1).min()
         human_hit = human_hit or gap < self.cfg.human.radius + self.cfg.robot.body_circle_radius

@@ -38,7 +38,8 @@ from guide_env.planning import PlannerParams, PlanningError, plan_reference_path
 from .human_planner import HumanMotionPlanner, HumanPlan, next_state
 from .identification import fit_displacement, force_reference
 from .params import HumanPlannerParams, MPCConfig, RobotMPCParams, load_mpc_config
-from .robot_mpc import RobotMPC, body_circles
+from .reposition import robot_route
+from .robot_mpc import RobotMPC, body_circles, point_segment_distance
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "mpc.yaml"
 
@@ -70,8 +71,9 @@ class ControllerParams:
     # safe stop: the robot repositions for a straight pull towards the farthest path point the
     # person can walk to in a line (their disk clear by r_h + half d_s), at most this far ahead
     sight_lead: float = 2.0
+    sight_room: float = 0.1  # m of clearance beyond r_d + d_s that takes the first pose in preference order
     reposition_tolerance: float = 0.12  # m (and rad / 2) from that pose before plans resume ...
-    reposition_timeout: float = 4.0  # s ... or after this long repositioning
+    reposition_timeout: float = 4.0  # s ... or after this long repositioning (plus a route's time)
     # shield: a walking person whose estimated track over this horizon (reaction delay plus the
     # 0.2 s decision step) comes within shield_margin of a wall is stopped at once by a force
     # drop (the transition rule's jerk); then the safe stop repositions
@@ -124,7 +126,9 @@ class MPCController:
         self.scale = ActionScale.from_config(cfg)
         self.d_cf = cfg.robot.d_cf
         self.planner = _solver(HumanMotionPlanner, self._planner_params(cfg))
-        self.robot = _solver(RobotMPC, self.config.robot)
+        self.accel_max = np.asarray(cfg.robot.accel_max, dtype=float)
+        self.robot = _solver(RobotMPC, dataclasses.replace(self.config.robot, accel_max=tuple(cfg.robot.accel_max)))
+        self.v_cmd = np.zeros(3)  # body velocity command after the robot's rate limits
         self.hp, self.rp = self.planner.params, self.robot.params
         self.grid, self.goal = info.grid, np.asarray(info.goal, dtype=float)
         self.points = info.grid.boundary_points
@@ -144,7 +148,8 @@ class MPCController:
         self.robot_u_age = 0
         self.stopping = False
         self.stop_t = 0.0  # s, when the current safe stop began
-        self.stop_target: np.ndarray | None = None  # its reposition pose (x, y, yaw)
+        self.stop_target: np.ndarray | None = None  # its reposition pose (x, y, yaw) ...
+        self.stop_route: np.ndarray | None = None  # ... and the route there round the person
         self.F_cmd = 0.0
         self.last_replan_t = -np.inf
         self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction", "human", "q")}
@@ -164,7 +169,7 @@ class MPCController:
         self.stats = {
             "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
             "plans_rejected": 0, "planned_restarts": 0, "safe_stops": 0, "safe_stop_steps": 0,
-            "path_replans": 0, "path_replan_failures": 0, "shield_stops": 0,
+            "path_replans": 0, "path_replan_failures": 0, "shield_stops": 0, "routed_stops": 0,
             "identification_end_t": 0.0, "identified_alpha": float("nan"), "identified_beta": float("nan"),
             "identification_failed": False, "identification_lag": float("nan"),
         }
@@ -189,11 +194,15 @@ class MPCController:
         pose = np.asarray(observation["robot_pose"], dtype=float)
         human = np.asarray(observation["human_world"], dtype=float)
         force = float(observation["force"][0])
-        if self.identifying:
-            command = self._identify_step(t, pose, human, force, observation)
-            if command is not None:
-                return self.scale.to_action(command)
-        return self.scale.to_action(self._guide_step(t, pose, human, force, observation))
+        command = self._identify_step(t, pose, human, force, observation) if self.identifying else None
+        if command is None:
+            command = self._guide_step(t, pose, human, force, observation)
+        action = self.scale.to_action(command)
+        # the robot's command filter, as the env applies it: stage 2 plans on from its output
+        target = self.scale.to_command(action)[:3]
+        step = self.accel_max * self.dt
+        self.v_cmd = self.v_cmd + np.clip(target - self.v_cmd, -step, step)
+        return action
 
     # ---------------------------------------------------------- identification
     def _identify_step(self, t: float, pose: np.ndarray, human: np.ndarray, force: float,
@@ -320,14 +329,9 @@ class MPCController:
             target = np.array([*(anchor + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])), yaw])
         else:
             target = self.stop_target
-        d = target[:2] - pose[:2]
-        dyaw = float(wrap_angle(target[2] - pose[2]))
-        k = np.arange(self.rp.M + 1) * self.rp.T
-        frac = np.minimum(1.0, k * p.reposition_speed / max(float(np.linalg.norm(d)), 1e-6))
-        frac_yaw = np.minimum(1.0, k * p.reposition_yaw_rate / max(abs(dyaw), 1e-6))
-        ref = np.column_stack([pose[0] + frac * d[0], pose[1] + frac * d[1], pose[2] + frac_yaw * dyaw])
+        ref = self._reposition_reference(pose, human, target)
         try:
-            rp = self.robot.solve(pose, ref, self._robot_obstacles(pose, human), walking=False)
+            rp = self.robot.solve(pose, ref, self._robot_obstacles(pose, human), walking=False, u_prev=self.v_cmd)
         except (ValueError, RuntimeError):
             return np.zeros(3)
         self.timing["robot"].append(rp.solve_time_s)
@@ -337,10 +341,45 @@ class MPCController:
             return np.zeros(3)
         return rp.u[0]
 
+    def _reposition_reference(self, pose: np.ndarray, human: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Stage 2's reference (M+1, 3) towards the reposition pose at the reposition speeds: a
+        straight line, or, where that line passes the person, `robot_route` round them (yaw
+        along it, turning to the target's over its last half metre)."""
+        p, g = self.params, self.rp.geometry
+        k = np.arange(self.rp.M + 1) * self.rp.T
+        keep = g.r_h + g.r_d + p.human_clearance
+        if self.stop_route is None and point_segment_distance(human[None], pose[:2], target[:2])[0] < keep + 0.1:
+            reach = self.hp.l_max + self.d_cf - 0.05
+            self.stop_route = robot_route(self.grid, pose[:2], target[:2], human, need=g.r_d + g.d_s,
+                                          keep=keep + 0.015, reach=reach, rope_clearance=g.rope_clearance)
+            if self.stop_route is not None:
+                self.stats["routed_stops"] += 1
+        if self.stop_route is None:
+            d = target[:2] - pose[:2]
+            dyaw = float(wrap_angle(target[2] - pose[2]))
+            frac = np.minimum(1.0, k * p.reposition_speed / max(float(np.linalg.norm(d)), 1e-6))
+            frac_yaw = np.minimum(1.0, k * p.reposition_yaw_rate / max(abs(dyaw), 1e-6))
+            return np.column_stack([pose[0] + frac * d[0], pose[1] + frac * d[1], pose[2] + frac_yaw * dyaw])
+        route = self.stop_route
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
+        s0 = float(arc[np.linalg.norm(route - pose[:2], axis=1).argmin()])
+        s = np.minimum(s0 + k * p.reposition_speed, arc[-1])
+        xy = np.column_stack([np.interp(s, arc, route[:, 0]), np.interp(s, arc, route[:, 1])])
+        ahead = np.minimum(s + 0.3, arc[-1])
+        dx = np.interp(ahead, arc, route[:, 0]) - np.interp(ahead - 0.3, arc, route[:, 0])
+        dy = np.interp(ahead, arc, route[:, 1]) - np.interp(ahead - 0.3, arc, route[:, 1])
+        along = np.arctan2(dy, dx)
+        blend = np.clip((arc[-1] - s) / 0.5, 0.0, 1.0)  # 1 on the way, 0 at the target
+        yaw = target[2] + blend * wrap_angle(along - target[2])
+        return np.column_stack([xy, pose[2] + np.unwrap(np.concatenate([[0.0], wrap_angle(yaw - pose[2])]))[1:]])
+
     def _repositioned(self, t: float, pose: np.ndarray) -> bool:
         """The safe stop may end: the robot reached its reposition pose, or gave up on it."""
         p, target = self.params, self.stop_target
-        if target is None or t - self.stop_t >= p.reposition_timeout:
+        timeout = p.reposition_timeout
+        if self.stop_route is not None:
+            timeout += float(np.linalg.norm(np.diff(self.stop_route, axis=0), axis=1).sum()) / p.reposition_speed
+        if target is None or t - self.stop_t >= timeout:
             return True
         dyaw = abs(float(wrap_angle(target[2] - pose[2])))
         return float(np.linalg.norm(target[:2] - pose[:2])) <= p.reposition_tolerance and dyaw <= 2 * p.reposition_tolerance
@@ -368,7 +407,7 @@ class MPCController:
         """Robot pose (x, y, yaw) for a straight pull: the fixed point on the line from the person
         to `_sight_aim`'s point, at a rope length the planner allows, the robot's circles and
         the rope clear of the map; None if there is none."""
-        g, hp = self.hp.geometry, self.hp
+        g, hp, p = self.hp.geometry, self.hp, self.params
         need_h = min(g.r_h + 0.5 * g.d_s, float(self.grid.clearance(human)) - 0.01)
         need_d = g.r_d + 0.5 * g.d_s
         found = self._sight_aim(human, self.s_h, need_h)
@@ -378,6 +417,7 @@ class MPCController:
         e = (aim - human) / np.linalg.norm(aim - human)
         phi = math.atan2(e[1], e[0])
         lean = self._lean(phi, s)
+        best, best_clear = None, need_d
         for l in (0.5 * (hp.l_min + hp.l_max), hp.l_min, hp.l_max):
             xf = human + l * e
             rope = human + np.linspace(0.0, 1.0, int(l / 0.05) + 2)[:, None] * (xf - human)
@@ -386,9 +426,12 @@ class MPCController:
             for yaw in (phi + lean, phi, phi + 0.5 * lean, phi + math.pi / 6, phi - math.pi / 6,
                         phi + math.pi / 3, phi - math.pi / 3):
                 xd = xf + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])
-                if self.grid.clearance(body_circles(xd, yaw, g)).min() >= need_d:
+                clear = float(self.grid.clearance(body_circles(xd, yaw, g)).min())
+                if clear >= g.r_d + g.d_s + p.sight_room:
                     return np.array([xd[0], xd[1], yaw])
-        return None
+                if clear >= best_clear:  # else the clearest: stage 1 cannot start the walk by a wall
+                    best, best_clear = np.array([xd[0], xd[1], yaw]), clear
+        return best
 
     def _sight_guess(self, human: np.ndarray, pose: np.ndarray, F0: float, q0: int) -> np.ndarray:
         """Stage 1's initial guess (N, 4: F, phi, l, theta for k = 1..N) when there is no previous
@@ -431,7 +474,7 @@ class MPCController:
     def _enter_stop(self, t: float) -> None:
         if not self.stopping:
             self.stats["safe_stops"] += 1
-            self.stop_t, self.stop_target = t, None
+            self.stop_t, self.stop_target, self.stop_route = t, None, None
         self.stopping = True
         self.robot_u = None
 
@@ -514,7 +557,7 @@ class MPCController:
         ref = self.plan.robot_reference(t0, self.rp.M, self.rp.T)
         walking = bool(self.plan.q[min(int(t0 / self.hp.T), self.hp.N)]) or bool(q)
         try:
-            rp = self.robot.solve(pose, ref, self._robot_obstacles(pose, human), walking)
+            rp = self.robot.solve(pose, ref, self._robot_obstacles(pose, human), walking, u_prev=self.v_cmd)
             self.timing["robot"].append(rp.solve_time_s)
             ok = rp.success
         except (ValueError, RuntimeError):

@@ -98,6 +98,9 @@ class RobotMPCParams:
     vx_max: float = 0.8
     vy_max: float = 0.3
     omega_max: float = 1.0
+    # per-second change of (vx, vy, omega) the robot's command filter allows (env robot.accel_max):
+    # commands respect it, and the last step keeps the braking distance clear
+    accel_max: tuple[float, float, float] = (1.0, 1.0, 2.0)
     n_obstacles: int = 16
     obstacle_spacing: float = 0.0  # the nearest points: exact clearance where the robot moves now
     softmin_sharpness: float = 100.0

@@ -11,7 +11,14 @@ constant, so we count k = M instead and every input pays for its effect.
 Obstacles: the two body circles keep d_s + r_d + r_obs from a fixed number of map
 points (parameters, so the NLP is built once). A point the current pose already
 violates is relaxed to its current distance: the robot may not get closer but
-is not asked to jump out, so u = 0 is always feasible.
+is not asked to jump out.
+
+Acceleration (not in the paper's model, but the robot's command filter has it): each
+input differs from the one before (the first from the command now) by at most
+accel_max T, and the pose the robot would brake to from step M, straight at full
+deceleration, keeps clear too. Without it the 0.5 s horizon saw walls inside the
+robot's 0.3 m stopping distance too late and the robot drove into them at full speed.
+Braking from the command now is always feasible.
 """
 
 from __future__ import annotations
@@ -147,30 +154,34 @@ class RobotMPC:
         obs = ca.SX.sym("obs", 2, n)
         r_req = ca.SX.sym("r_req", 1, n)  # required clearance per point
         dvec = ca.SX.sym("D", 3)
+        u_prev = ca.SX.sym("u_prev", 3)  # the command now
+
+        def clearances(pose: ca.SX) -> list[ca.SX]:
+            head = ca.vertcat(ca.cos(pose[2]), ca.sin(pose[2])) * g.circle_offset
+            return [softmin(ca.sum1((obs - ca.repmat(centre, 1, n)) ** 2), r_req, p.softmin_sharpness)
+                    for centre in (pose[:2] + head, pose[:2] - head)]
 
         Qd, Rd = p.Q_d, p.R_d
         cost = 0
-        dyn, clear = [], []
-        prev = x0
+        dyn, clear, rate = [], [], []
+        prev, u_before = x0, u_prev
         for k in range(M):
-            th = prev[2]
-            c, s = ca.cos(th), ca.sin(th)
             u = U[:, k]
-            vel = ca.vertcat(c * u[0] - s * u[1], s * u[0] + c * u[1], u[2])
-            dyn.append(X[:, k] - (prev + dvec * vel * p.T))
+            dyn.append(X[:, k] - (prev + dvec * body_to_world(prev[2], u) * p.T))
+            rate.append(u - u_before)
             xk = X[:, k]
             e = xk - ref[:, k + 1]
             cost += Qd[0] * e[0] ** 2 + Qd[1] * e[1] ** 2 + Qd[2] * 2 * (1 - ca.cos(e[2]))
             cost += Rd[0] * u[0] ** 2 + Rd[1] * u[1] ** 2 + Rd[2] * u[2] ** 2
-            head = ca.vertcat(ca.cos(xk[2]), ca.sin(xk[2])) * g.circle_offset
-            for centre in (xk[:2] + head, xk[:2] - head):
-                clear.append(softmin(ca.sum1((obs - ca.repmat(centre, 1, n)) ** 2), r_req, p.softmin_sharpness))
-            prev = xk
+            clear += clearances(xk)
+            prev, u_before = xk, u
+        clear += clearances(braking_pose(X[:, M - 1], U[:, M - 1], p.accel_max))
 
         w = ca.vertcat(ca.vec(U), ca.vec(X))
-        gexpr = ca.vertcat(*dyn, *clear)
-        par = ca.vertcat(x0, ca.vec(ref), ca.vec(obs), ca.vec(r_req), dvec)
+        gexpr = ca.vertcat(*dyn, *clear, *rate)
+        par = ca.vertcat(x0, ca.vec(ref), ca.vec(obs), ca.vec(r_req), dvec, u_prev)
         self._n_dyn = 3 * M
+        self._n_clear = 2 * (M + 1)
         self._solver = ca.nlpsol(
             "robot_mpc", "ipopt", {"x": w, "f": cost, "g": gexpr, "p": par}, ipopt_options(p.ipopt)
         )
@@ -179,8 +190,9 @@ class RobotMPC:
         ubu = np.tile([p.vx_max, p.vy_max, p.omega_max], M)
         self._lbx = np.concatenate([lbu, np.full(3 * M, -inf)])
         self._ubx = np.concatenate([ubu, np.full(3 * M, inf)])
-        self._lbg = np.zeros(gexpr.shape[0])
-        self._ubg = np.concatenate([np.zeros(self._n_dyn), np.full(gexpr.shape[0] - self._n_dyn, inf)])
+        step = np.tile(np.asarray(p.accel_max, dtype=float) * p.T, M)
+        self._lbg = np.concatenate([np.zeros(self._n_dyn + self._n_clear), -step])
+        self._ubg = np.concatenate([np.zeros(self._n_dyn), np.full(self._n_clear, inf), step])
         self._warm: dict[str, np.ndarray] | None = None
 
     def reset(self) -> None:
@@ -188,37 +200,44 @@ class RobotMPC:
         self._warm = None
 
     def solve(
-        self, x0: np.ndarray, ref: np.ndarray, obstacles: np.ndarray, walking: bool
+        self, x0: np.ndarray, ref: np.ndarray, obstacles: np.ndarray, walking: bool,
+        u_prev: np.ndarray | None = None,
     ) -> RobotPlan:
-        """Track ref (M+1, 3) from pose x0 (3,); obstacles (n, 2) map points, any n."""
+        """Track ref (M+1, 3) from pose x0 (3,), the command now u_prev (3,; default at rest);
+        obstacles (n, 2) map points, any n."""
         p = self.params
         M = p.M
         x0 = finite_array(x0, (3,), "x0")
         ref = finite_array(ref, (M + 1, 3), "ref").copy()
+        u_prev = np.zeros(3) if u_prev is None else finite_array(u_prev, (3,), "u_prev")
         # keep the reference yaw on the branch of the current yaw (the cost is wrap-free,
         # but the warm start and the returned angles stay continuous this way)
         ref[:, 2] = x0[2] + np.unwrap((ref[:, 2] - x0[2] + np.pi) % (2 * np.pi) - np.pi)
 
-        anchors = np.concatenate([ref[:, :2], x0[None, :2]])
-        anchors = body_circles(anchors, np.concatenate([ref[:, 2], [x0[2]]]), p.geometry).reshape(-1, 2)
+        stop = np.asarray(braking_pose(x0, u_prev, p.accel_max), dtype=float).ravel()
+        anchors = np.vstack([ref, x0, stop])
+        anchors = body_circles(anchors[:, :2], anchors[:, 2], p.geometry).reshape(-1, 2)
         obs, mask = select_obstacles(obstacles, anchors, p.n_obstacles, p.obstacle_spacing)
-        d0 = np.linalg.norm(obs[None, :, :] - body_circles(x0[:2], x0[2], p.geometry)[:, None, :], axis=2).min(0)
+        circles_now = body_circles(x0[:2], x0[2], p.geometry)
+        d0 = np.linalg.norm(obs[None, :, :] - circles_now[:, None, :], axis=2).min(0)
         r_req = np.where(mask, np.maximum(np.minimum(self._radius, d0), 0.0), 0.0)
         # the smooth min lies below the true one: where several points are relaxed to their
-        # current distance, u = 0 would violate softmin >= 0; each circle's bound is then its
-        # current smooth min (no closer than now in that measure either)
-        gaps = np.linalg.norm(obs[None, :, :] - body_circles(x0[:2], x0[2], p.geometry)[:, None, :], axis=2) - r_req
-        low = gaps.min(axis=1)
-        now = low - np.log(np.exp(-p.softmin_sharpness * (gaps - low[:, None])).sum(axis=1)) / p.softmin_sharpness
+        # current distance, standing still would violate softmin >= 0; each circle's bound is
+        # then its current smooth min (no closer than now in that measure either), and the
+        # braking pose's the smaller of that and its own now
+        now = self._softmin_now(circles_now, obs, r_req)
+        now_stop = np.minimum(now, self._softmin_now(body_circles(stop[:2], stop[2], p.geometry), obs, r_req))
         lbg = self._lbg.copy()
-        lbg[self._n_dyn:] = np.tile(np.minimum(now, 0.0) - 1e-6, p.M)
+        lbg[self._n_dyn:self._n_dyn + self._n_clear] = np.concatenate(
+            [np.tile(np.minimum(now, 0.0) - 1e-6, M), np.minimum(now_stop, 0.0) - 1e-3])
         dvec = np.asarray(p.D_walking if walking else (1.0, 1.0, 1.0))
-        par = np.concatenate([x0, ref.ravel(), obs.ravel(), r_req, dvec])
+        par = np.concatenate([x0, ref.ravel(), obs.ravel(), r_req, dvec, u_prev])
 
         args = {"p": par, "lbx": self._lbx, "ubx": self._ubx, "lbg": lbg, "ubg": self._ubg}
         if self._warm is None:
-            # standing still: feasible by construction (the reference may run through a wall)
-            args["x0"] = np.concatenate([np.zeros(3 * M), np.tile(x0, M)])
+            # braking from the command now: feasible by construction (the reference may run
+            # through a wall)
+            args["x0"] = self._braking_guess(x0, u_prev, dvec)
         else:
             args.update(self._warm)
         t0 = time.perf_counter()
@@ -236,11 +255,49 @@ class RobotMPC:
             self._warm = {
                 "x0": np.concatenate([_shift(U), _shift(X[1:])]),
                 "lam_x0": np.concatenate([_shift(lam_x[:nd].reshape(M, 3)), _shift(lam_x[nd:].reshape(M, 3))]),
-                "lam_g0": np.concatenate([_shift(lam_g[:nd].reshape(M, 3)), _shift(lam_g[nd:].reshape(M, -1))]),
+                "lam_g0": np.concatenate([
+                    _shift(lam_g[:nd].reshape(M, 3)), _shift(lam_g[nd:nd + 2 * M].reshape(M, 2)),
+                    lam_g[nd + 2 * M:nd + self._n_clear], _shift(lam_g[nd + self._n_clear:].reshape(M, 3))]),
             }
         else:
             self._warm = None
         return RobotPlan(U, X, success, str(stats["return_status"]), int(stats["iter_count"]), elapsed)
+
+    def _softmin_now(self, circles: np.ndarray, obs: np.ndarray, r_req: np.ndarray) -> np.ndarray:
+        """`softmin` of each circle (2, 2) against the points, in NumPy."""
+        sharp = self.params.softmin_sharpness
+        gaps = np.linalg.norm(obs[None, :, :] - circles[:, None, :], axis=2) - r_req
+        low = gaps.min(axis=1)
+        return low - np.log(np.exp(-sharp * (gaps - low[:, None])).sum(axis=1)) / sharp
+
+    def _braking_guess(self, x0: np.ndarray, u_prev: np.ndarray, dvec: np.ndarray) -> np.ndarray:
+        """Decision variables of braking at full deceleration from u_prev."""
+        p = self.params
+        step = np.asarray(p.accel_max, dtype=float) * p.T
+        k = np.arange(1, p.M + 1)[:, None]
+        U = np.sign(u_prev) * np.maximum(np.abs(u_prev) - k * step, 0.0)
+        X, x = np.empty((p.M, 3)), x0.copy()
+        for i in range(p.M):
+            x = x + dvec * np.asarray(body_to_world(x[2], U[i]), dtype=float).ravel() * p.T
+            X[i] = x
+        return np.concatenate([U.ravel(), X.ravel()])
+
+
+def body_to_world(theta, u):
+    """World-frame (vx, vy, omega) of body-frame u at yaw theta (CasADi or NumPy)."""
+    c, s = ca.cos(theta), ca.sin(theta)
+    return ca.vertcat(c * u[0] - s * u[1], s * u[0] + c * u[1], u[2])
+
+
+def braking_pose(pose, u, accel_max: tuple[float, float, float]):
+    """The pose (x, y, theta) the robot stops at from body velocity u, decelerating at
+    accel_max in a straight line (linear) and in yaw (CasADi or NumPy)."""
+    a_lin = min(accel_max[0], accel_max[1])
+    speed = ca.sqrt(u[0] ** 2 + u[1] ** 2 + 1e-8)
+    world = body_to_world(pose[2], u)
+    reach = speed / (2 * a_lin)  # stopping distance / speed
+    return ca.vertcat(pose[0] + world[0] * reach, pose[1] + world[1] * reach,
+                      pose[2] + u[2] * ca.fabs(u[2]) / (2 * accel_max[2]))
 
 
 def _shift(a: np.ndarray) -> np.ndarray:

@@ -161,3 +161,28 @@ def test_lidar_sees_willow_walls():
     obs, _ = e.reset(seed=0)
     e.close()
     assert obs["lidar"].min() < 2.0 and obs["lidar"].max() <= 8.0
+
+
+def test_a_person_touching_a_wall_collides_and_one_a_centimetre_off_does_not(env):
+    """PyBullet reports contact points up to 2 cm apart; only touching counts (DESIGN.md)."""
+    import pybullet as pb
+
+    env.reset(seed=0)
+    u = env.unwrapped
+    c, body = u.client, u.human_body
+    pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
+
+    def gap_at(y: float) -> float:
+        pb.resetBasePositionAndOrientation(body, [pos[0], y, pos[2]], orn, physicsClientId=c)
+        pb.performCollisionDetection(physicsClientId=c)
+        near = [p[8] for w in u._wall_ids for p in pb.getClosestPoints(body, w, 0.5, physicsClientId=c)]
+        return min(near) if near else np.inf
+
+    y = pos[1]
+    while gap_at(y) > 0.4:  # towards the nearest wall sideways
+        y += 0.05
+    for target, touching in ((0.01, False), (-0.005, True)):
+        for _ in range(20):
+            y += gap_at(y) - target
+        assert abs(gap_at(y) - target) < 2e-3
+        assert u._touches_wall(body) is touching
