@@ -343,15 +343,18 @@ class MPCController:
 
     def _reposition_reference(self, pose: np.ndarray, human: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Stage 2's reference (M+1, 3) towards the reposition pose at the reposition speeds: a
-        straight line, or, where that line passes the person, `robot_route` round them (yaw
+        straight line, or, where that line passes the person or a wall, `robot_route` (yaw
         along it, turning to the target's over its last half metre)."""
         p, g = self.params, self.rp.geometry
         k = np.arange(self.rp.M + 1) * self.rp.T
         keep = g.r_h + g.r_d + p.human_clearance
-        if self.stop_route is None and point_segment_distance(human[None], pose[:2], target[:2])[0] < keep + 0.1:
+        if self.stop_route is None and not self._straight_clear(pose, human, target, keep + 0.1):
             reach = self.hp.l_max + self.d_cf - 0.05
-            self.stop_route = robot_route(self.grid, pose[:2], target[:2], human, need=g.r_d + g.d_s,
-                                          keep=keep + 0.015, reach=reach, rope_clearance=g.rope_clearance)
+            for rope in (g.rope_clearance, None):  # in the person's sight if it can be
+                self.stop_route = robot_route(self.grid, pose[:2], target[:2], human, need=g.r_d + g.d_s,
+                                              keep=keep + 0.015, reach=reach, rope_clearance=rope)
+                if self.stop_route is not None:
+                    break
             if self.stop_route is not None:
                 self.stats["routed_stops"] += 1
         if self.stop_route is None:
@@ -372,6 +375,15 @@ class MPCController:
         blend = np.clip((arc[-1] - s) / 0.5, 0.0, 1.0)  # 1 on the way, 0 at the target
         yaw = target[2] + blend * wrap_angle(along - target[2])
         return np.column_stack([xy, pose[2] + np.unwrap(np.concatenate([[0.0], wrap_angle(yaw - pose[2])]))[1:]])
+
+    def _straight_clear(self, pose: np.ndarray, human: np.ndarray, target: np.ndarray, keep: float) -> bool:
+        """The straight line from the robot to its reposition pose passes the person by ``keep``
+        and the map by the robot's circle radius."""
+        if point_segment_distance(human[None], pose[:2], target[:2])[0] < keep:
+            return False
+        n = int(np.linalg.norm(target[:2] - pose[:2]) / 0.05) + 2
+        line = pose[:2] + np.linspace(0.0, 1.0, n)[:, None] * (target[:2] - pose[:2])
+        return bool(self.grid.clearance(line).min() >= self.rp.geometry.r_d)
 
     def _repositioned(self, t: float, pose: np.ndarray) -> bool:
         """The safe stop may end: the robot reached its reposition pose, or gave up on it."""
@@ -521,13 +533,14 @@ class MPCController:
         self.planned["q"].append(int(plan.q[1]))
 
     def _plan_clear(self, plan: HumanPlan) -> float:
-        """Seconds of the plan, from its start, that keep the human and the robot's circles clear
-        of the whole map.
+        """Seconds of the plan, from its start, that keep the human, the robot's circles and the
+        rope clear of the whole map.
 
         Stage 1 sees only n_obstacles points near its warm start; at a bend a plan can swing
-        the robot through a wall it did not see, mostly late in the horizon. Checked on the
-        map's clearance field, with half the safety margin as tolerance (the NLP keeps the full
-        one from the points it saw).
+        the robot through a wall it did not see, mostly late in the horizon, or into a room
+        beside a corridor, the rope across the wall between. Checked on the map's clearance
+        field, with half the safety margin as tolerance (the NLP keeps the full one from the
+        points it saw), the rope with half its clearance.
         """
         g = self.hp.geometry
         slack = 0.5 * g.d_s
@@ -539,7 +552,11 @@ class MPCController:
             need_d = min(need_d, float(self.grid.clearance(body_circles(plan.xd[0], plan.theta[0], g)).min()) - 0.01)
         ok_h = self.grid.clearance(plan.xh[1:]) >= need_h
         ok_d = self.grid.clearance(body_circles(plan.xd[1:], plan.theta[1:], g)).min(axis=1) >= need_d
-        bad = np.flatnonzero(~(ok_h & ok_d))
+        xf = plan.xd[1:] - self.d_cf * np.column_stack([np.cos(plan.theta[1:]), np.sin(plan.theta[1:])])
+        frac = np.linspace(0.0, 1.0, 12)[None, :, None]
+        rope = plan.xh[1:, None, :] + frac * (xf - plan.xh[1:])[:, None, :]
+        ok_r = self.grid.clearance(rope.reshape(-1, 2)).reshape(len(xf), -1).min(axis=1) >= 0.5 * g.rope_clearance
+        bad = np.flatnonzero(~(ok_h & ok_d & ok_r))
         return plan.horizon_s if len(bad) == 0 else float(bad[0]) * self.hp.T
 
     def _robot_obstacles(self, pose: np.ndarray, human: np.ndarray) -> np.ndarray:

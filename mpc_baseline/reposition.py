@@ -20,11 +20,12 @@ _NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
 
 
 def robot_route(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, human: np.ndarray, *,
-                need: float, keep: float, reach: float, rope_clearance: float,
-                resolution: float = 0.1) -> np.ndarray | None:
+                need: float, keep: float, reach: float, rope_clearance: float | None,
+                resolution: float = 0.1, snap: float = 0.5) -> np.ndarray | None:
     """Route (k, 2) of the robot centre from start to goal, both included, whose points keep
     ``need`` from the map, lie between ``keep`` and ``reach`` from the person and see them
-    with ``rope_clearance`` to spare; None if there is none."""
+    with ``rope_clearance`` to spare (None: need not see them); None if there is none.
+    start and goal join the route at its nearest point within ``snap``."""
     human = np.asarray(human, dtype=float)
     ticks = np.arange(-reach, reach + 1e-9, resolution)
     gx, gy = np.meshgrid(human[0] + ticks, human[1] + ticks, indexing="ij")
@@ -32,10 +33,11 @@ def robot_route(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, human:
     dist = np.linalg.norm(cells - human, axis=1)
     ok = (dist >= keep) & (dist <= reach)
     ok[ok] = grid.clearance(cells[ok]) >= need
-    idx = np.flatnonzero(ok)
-    frac = np.linspace(0.0, 1.0, int(reach / 0.05) + 2)
-    rope = human + frac[None, :, None] * (cells[idx] - human)[:, None, :]
-    ok[idx] = grid.clearance(rope.reshape(-1, 2)).reshape(len(idx), -1).min(axis=1) >= rope_clearance
+    if rope_clearance is not None:
+        idx = np.flatnonzero(ok)
+        frac = np.linspace(0.0, 1.0, int(reach / 0.05) + 2)
+        rope = human + frac[None, :, None] * (cells[idx] - human)[:, None, :]
+        ok[idx] = grid.clearance(rope.reshape(-1, 2)).reshape(len(idx), -1).min(axis=1) >= rope_clearance
     n = len(ticks)
     ok = ok.reshape(n, n)
 
@@ -43,7 +45,7 @@ def robot_route(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, human:
     for p in (start, goal):
         d = np.linalg.norm(cells - np.asarray(p, dtype=float), axis=1)
         d[~ok.ravel()] = np.inf
-        if not np.isfinite(d.min()) or d.min() > 3 * resolution:
+        if not np.isfinite(d.min()) or d.min() > snap:
             return None
         ends.append(int(d.argmin()))
 
