@@ -195,3 +195,33 @@ def test_shield_sees_a_person_walking_into_a_wall():
         c_, s_ = np.cos(pose[2]), np.sin(pose[2])
         obs["human_velocity"] = np.array([c_ * velocity[0] + s_ * velocity[1], -s_ * velocity[0] + c_ * velocity[1]])
         assert c._heading_into_wall(human, pose, obs) is expected
+
+
+def test_a_plan_whose_rope_crosses_a_wall_is_cut_where_it_does():
+    """Both bodies clear of the map, the rope through a wall between them: not a plan to keep."""
+    from types import SimpleNamespace
+
+    c = _reset_on("doorway")
+    g, N, grid = c.hp.geometry, c.hp.N, c.grid
+    found = None
+    for w in c.points[::7]:
+        for a in np.linspace(0.0, np.pi, 8, endpoint=False):
+            d = np.array([np.cos(a), np.sin(a)])
+            human, xf = w - 0.7 * d, w + 0.55 * d
+            xd = xf + c.d_cf * d
+            if (grid.clearance(human) >= g.r_h + g.d_s
+                    and grid.clearance(body_circles(xd, a, g)).min() >= g.r_d + g.d_s):
+                found = human, xd, a
+                break
+        if found:
+            break
+    assert found is not None
+    human, xd, yaw = found
+    plan = SimpleNamespace(q=np.zeros(N + 1, dtype=int), xh=np.tile(human, (N + 1, 1)),
+                           xd=np.tile(xd, (N + 1, 1)), theta=np.full(N + 1, yaw), horizon_s=N * c.hp.T)
+    assert c._plan_clear(plan) == 0.0
+    away = human - 1.3 * (xd - human) / np.linalg.norm(xd - human)  # the robot on the person's side
+    plan.xd = np.tile(away, (N + 1, 1))
+    plan.theta = np.full(N + 1, yaw + np.pi)
+    assert grid.clearance(body_circles(away, yaw + np.pi, g)).min() >= g.r_d + g.d_s
+    assert c._plan_clear(plan) == plan.horizon_s
