@@ -45,7 +45,7 @@ robot:                    # stage 2: robot tracking MPC
   vx_max: 0.8
   vy_max: 0.3
   omega_max: 1.0
-  accel_max: [1.0, 1.0, 2.0]  # per s, as the robot's command filter (env robot.accel_max)
+  accel_max: [1.0, 1.0, 2.0]  # per s; MPCController takes the env's robot.accel_max (the command filter)
   n_obstacles: 16
   obstacle_spacing: 0.0
   softmin_sharpness: 100.0

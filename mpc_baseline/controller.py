@@ -126,7 +126,6 @@ class MPCController:
         self.scale = ActionScale.from_config(cfg)
         self.d_cf = cfg.robot.d_cf
         self.planner = _solver(HumanMotionPlanner, self._planner_params(cfg))
-        self.accel_max = np.asarray(cfg.robot.accel_max, dtype=float)
         self.robot = _solver(RobotMPC, dataclasses.replace(self.config.robot, accel_max=tuple(cfg.robot.accel_max)))
         self.v_cmd = np.zeros(3)  # body velocity command after the robot's rate limits
         self.hp, self.rp = self.planner.params, self.robot.params
@@ -200,7 +199,7 @@ class MPCController:
         action = self.scale.to_action(command)
         # the robot's command filter, as the env applies it: stage 2 plans on from its output
         target = self.scale.to_command(action)[:3]
-        step = self.accel_max * self.dt
+        step = np.asarray(self.rp.accel_max) * self.dt
         self.v_cmd = self.v_cmd + np.clip(target - self.v_cmd, -step, step)
         return action
 

@@ -389,25 +389,22 @@ class HumanMotionPlanner:
         """Initial primal values (N, 4): shifted previous plan, else ``initial``, else hold the
         current state."""
         p = self.params
+        if self._prev is None and initial is None:
+            F = np.clip(max(s0[0], p.F_th + 2.0), p.F_min, p.F_max)
+            l = np.clip(s0[2], p.l_min, p.l_max)
+            return np.tile([F, s0[1], l, s0[3]], (p.N, 1))
         if self._prev is not None:
             w = self._prev["w"][:, :4]
             w = np.vstack([w[1:], w[-1:]])
-            # previous angles may sit on another 2*pi branch than the current rope angle
-            shift = 2 * np.pi * np.round((w[0, 1] - s0[1]) / (2 * np.pi))
-            w[:, 1] -= shift
-            w[:, 3] -= shift
-            return w
-        if initial is not None:
+        else:
             w = finite_array(initial, (p.N, 4), "initial").copy()
             w[:, 0] = np.clip(w[:, 0], p.F_min, p.F_max)
             w[:, 2] = np.clip(w[:, 2], p.l_min, p.l_max)
-            shift = 2 * np.pi * np.round((w[0, 1] - s0[1]) / (2 * np.pi))
-            w[:, 1] -= shift
-            w[:, 3] -= shift
-            return w
-        F = np.clip(max(s0[0], p.F_th + 2.0), p.F_min, p.F_max)
-        l = np.clip(s0[2], p.l_min, p.l_max)
-        return np.tile([F, s0[1], l, s0[3]], (p.N, 1))
+        # the angles may sit on another 2*pi branch than the current rope angle
+        shift = 2 * np.pi * np.round((w[0, 1] - s0[1]) / (2 * np.pi))
+        w[:, 1] -= shift
+        w[:, 3] -= shift
+        return w
 
     def _rollout(self, xh0: np.ndarray, q: np.ndarray, Fm: np.ndarray, phi: np.ndarray, alpha: float, beta: float) -> np.ndarray:
         p = self.params
