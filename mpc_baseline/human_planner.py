@@ -62,7 +62,8 @@ import casadi as ca
 import numpy as np
 
 from .params import HumanPlannerParams
-from .robot_mpc import body_circles, finite_array, inflate, ipopt_options, point_segment_distance, select_obstacles, softmin
+from .robot_mpc import body_circles, finite_array, inflate, point_segment_distance, select_obstacles, softmin
+from .solver import ipopt_solver
 
 _NV = 10  # variables per step: F, phi, l, theta, x^h (2), obstacle slacks (4)
 _NOBS = 4  # obstacle rows per step: human, robot front, robot rear, rope
@@ -199,10 +200,10 @@ class HumanMotionPlanner:
         self._ng_step = 9
         nlp = {"x": ca.vec(W), "f": cost, "g": gexpr, "p": par}
         self._g = ca.Function("g", [ca.vec(W), par], [gexpr])
-        self._solver = ca.nlpsol("human_planner", "ipopt", nlp, ipopt_options(p.ipopt))
+        self._solver = ipopt_solver("human_planner", nlp, p.ipopt)
         # the second schedule of a call: fewer iterations, so that one call stays bounded
         probe = dataclasses.replace(p.ipopt, max_iter=min(p.probe_max_iter, p.ipopt.max_iter))
-        self._probe_solver = ca.nlpsol("human_planner_probe", "ipopt", nlp, ipopt_options(probe))
+        self._probe_solver = ipopt_solver("human_planner_probe", nlp, probe)
         self._prev: dict[str, np.ndarray] | None = None
         self._stop_next = 0  # the stop schedule the next call tries first
 

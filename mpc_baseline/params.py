@@ -42,6 +42,7 @@ class IpoptOptions:
     hessian_approximation: str = "exact"
     warm_start: bool = True
     linear_solver: str = "mumps"
+    compiled: bool = True  # evaluate the NLP from C compiled once per machine: same results, faster (solver.py)
 
 
 @dataclass(frozen=True)

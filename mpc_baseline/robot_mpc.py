@@ -30,35 +30,10 @@ import casadi as ca
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .params import IpoptOptions, RobotGeometry, RobotMPCParams
+from .params import RobotGeometry, RobotMPCParams
+from .solver import ipopt_solver
 
 _FAR = 1e3  # padding points sit this far from the anchors (m)
-
-
-def ipopt_options(opts: IpoptOptions) -> dict:
-    """nlpsol options for IPOPT: quiet, iteration-capped, no time cap."""
-    ipopt = {
-        "print_level": 0,
-        "sb": "yes",
-        "max_iter": opts.max_iter,
-        "tol": opts.tol,
-        "acceptable_tol": opts.acceptable_tol,
-        "acceptable_iter": opts.acceptable_iter,
-        "constr_viol_tol": opts.constr_viol_tol,
-        "acceptable_constr_viol_tol": opts.acceptable_constr_viol_tol,
-        "mu_init": opts.mu_init,
-        "hessian_approximation": opts.hessian_approximation,
-        "linear_solver": opts.linear_solver,
-    }
-    if opts.warm_start:
-        ipopt.update(
-            {
-                "warm_start_init_point": "yes",
-                "warm_start_bound_push": 1e-6,
-                "warm_start_mult_bound_push": 1e-6,
-            }
-        )
-    return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
 
 
 def softmin(d2: ca.SX, r_req: ca.SX, sharpness: float) -> ca.SX:
@@ -182,9 +157,7 @@ class RobotMPC:
         par = ca.vertcat(x0, ca.vec(ref), ca.vec(obs), ca.vec(r_req), dvec, u_prev)
         self._n_dyn = 3 * M
         self._n_clear = 2 * (M + 1)
-        self._solver = ca.nlpsol(
-            "robot_mpc", "ipopt", {"x": w, "f": cost, "g": gexpr, "p": par}, ipopt_options(p.ipopt)
-        )
+        self._solver = ipopt_solver("robot_mpc", {"x": w, "f": cost, "g": gexpr, "p": par}, p.ipopt)
         inf = np.inf
         lbu = np.tile([p.vx_min, -p.vy_max, -p.omega_max], M)
         ubu = np.tile([p.vx_max, p.vy_max, p.omega_max], M)

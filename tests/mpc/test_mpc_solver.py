@@ -1,0 +1,39 @@
+"""The compiled NLP functions are a pure speed-up: same plans, and a missing compiler is no error."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from mpc_baseline import solver
+from mpc_baseline.params import RobotMPCParams
+from mpc_baseline.robot_mpc import RobotMPC
+
+
+def robot_mpc(compiled: bool) -> RobotMPC:
+    p = RobotMPCParams()
+    return RobotMPC(dataclasses.replace(p, ipopt=dataclasses.replace(p.ipopt, compiled=compiled)))
+
+
+def plan_before_wall(mpc: RobotMPC):
+    ref = np.column_stack([np.linspace(0, 0.6, 11), np.zeros(11), np.zeros(11)])
+    wall = np.column_stack([np.full(20, 1.2), np.linspace(-1, 1, 20)])
+    return mpc.solve(np.zeros(3), ref, wall, True, u_prev=np.array([0.3, 0.0, 0.0]))
+
+
+def test_compiled_solver_gives_the_same_plan_as_the_virtual_machine(tmp_path, monkeypatch):
+    monkeypatch.setenv("GUIDEDOG_CACHE", str(tmp_path))
+    plain, compiled = plan_before_wall(robot_mpc(False)), plan_before_wall(robot_mpc(True))
+    assert list((tmp_path / "casadi").glob("nlp_*.so")), "nothing was compiled"
+    assert plain.success and compiled.success
+    np.testing.assert_array_equal(plain.u, compiled.u)
+    np.testing.assert_array_equal(plain.x, compiled.x)
+
+
+def test_no_compiler_falls_back_with_a_warning(tmp_path, monkeypatch):
+    monkeypatch.setenv("GUIDEDOG_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", "no-such-compiler")
+    with pytest.warns(RuntimeWarning, match="uncompiled"):
+        mpc = robot_mpc(True)
+    assert plan_before_wall(mpc).success
+    assert not list((tmp_path / "casadi").glob("*.so"))
