@@ -70,5 +70,6 @@ identification:           # manoeuvre + fit of v = alpha F + beta
   alpha_range: [0.004, 0.06]  # a fit outside these keeps alpha, beta above
   beta_range: [-0.15, 0.15]
   turn_limit: 0.4363323129985824  # 25 deg of path heading change ahead ends the manoeuvre
+  clearance_min: 0.5      # m: so does a place this close to a wall on the person's path ahead
   lateral_gain: 1.5       # path following while identifying
   yaw_gain: 2.0

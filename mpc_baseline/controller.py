@@ -82,6 +82,12 @@ class ControllerParams:
     # s of a plan that must keep clear of the whole map for it to be taken; its tail beyond the
     # first unclear step is cut off (replanning at 5 Hz rarely reaches it)
     min_valid_plan: float = 1.2
+    # arrival: a standing person this near the goal, with plans failing (the chain has no room
+    # beyond a goal by a wall), is pulled at arrival_force straight along the rope while
+    # walking that line reaches the goal before the rope is shorter than arrival_rope
+    arrival_radius: float = 1.0
+    arrival_force: float = 10.0  # N, over F_th: they walk at alpha F + beta
+    arrival_rope: float = 0.8  # m from the person to the fixed point (robot contact at ~0.67 m)
     def __post_init__(self) -> None:
         for name in ("plan_every", "max_planner_failures", "max_robot_failures"):
             if getattr(self, name) < 1:
@@ -130,6 +136,7 @@ class MPCController:
         self.v_cmd = np.zeros(3)  # body velocity command after the robot's rate limits
         self.hp, self.rp = self.planner.params, self.robot.params
         self.grid, self.goal = info.grid, np.asarray(info.goal, dtype=float)
+        self.goal_tolerance = cfg.episode.goal_tolerance
         self.points = info.grid.boundary_points
         self.tree = cKDTree(self.points) if len(self.points) else None
         self.path = info.reference_path
@@ -168,7 +175,7 @@ class MPCController:
         self.stats = {
             "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
             "plans_rejected": 0, "planned_restarts": 0, "safe_stops": 0, "safe_stop_steps": 0,
-            "path_replans": 0, "path_replan_failures": 0, "shield_stops": 0, "routed_stops": 0,
+            "path_replans": 0, "path_replan_failures": 0, "shield_stops": 0, "routed_stops": 0, "arrival_steps": 0,
             "identification_end_t": 0.0, "identified_alpha": float("nan"), "identified_beta": float("nan"),
             "identification_failed": False, "identification_lag": float("nan"),
         }
@@ -224,7 +231,7 @@ class MPCController:
         done = (
             t >= ip.max_time
             or (self.id_hold_from is not None and t - self.id_hold_from >= ip.hold_time)
-            or self._turn_ahead(s_robot, self.id_vx)
+            or self._manoeuvre_ends_ahead(s_robot, self.id_vx)
         )
         if done:
             self._finish_identification(t)
@@ -246,14 +253,19 @@ class MPCController:
         w = float(np.clip(ip.yaw_gain * yaw_err, -r.omega_max, r.omega_max))
         return np.array([self.id_vx, vy, w, self.F_cmd])
 
-    def _turn_ahead(self, s_robot: float, speed: float) -> bool:
-        """The path turns within the next 2 s of travel plus a metre, or ends there."""
+    def _manoeuvre_ends_ahead(self, s_robot: float, speed: float) -> bool:
+        """The path turns within the next 2 s of travel plus a metre, or ends there, or the
+        person's path up to there passes a narrow place: the manoeuvre has no shield, and a
+        person walking the rope's line, not the path, hit a door jamb."""
+        ip = self.config.identification
         ahead = 2.0 * speed + 1.0
         s = np.linspace(s_robot, s_robot + ahead, 6)
         pts = np.array([self.path.point_beyond(v) for v in s])
         d = np.diff(pts, axis=0)
         h = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-        return bool(np.ptp(h) > self.config.identification.turn_limit) or s_robot + ahead > self.path.length + 1.5
+        walk = np.array([self.path.point_beyond(v) for v in np.arange(self.s_h, s_robot + ahead, 0.1)])
+        narrow = len(walk) > 0 and float(self.grid.clearance(walk).min()) < ip.clearance_min
+        return bool(np.ptp(h) > ip.turn_limit) or narrow or s_robot + ahead > self.path.length + 1.5
 
     def _finish_identification(self, t: float) -> None:
         ip = self.config.identification
@@ -298,8 +310,29 @@ class MPCController:
         if self.plan is None or self.stopping:
             self._enter_stop(t)
         self.stats["safe_stop_steps"] += 1
-        self.F_cmd = max(min(self.F_cmd, p.stop_force), self.F_cmd - p.stop_force_rate * self.dt)
-        return np.array([*self._reposition(pose, human), self.F_cmd])
+        u = self._reposition(pose, human)
+        if self._arrival_line_clear(pose, human):
+            self.stats["arrival_steps"] += 1
+            self.F_cmd = p.arrival_force
+        else:
+            self.F_cmd = max(min(self.F_cmd, p.stop_force), self.F_cmd - p.stop_force_rate * self.dt)
+        return np.array([*u, self.F_cmd])
+
+    def _arrival_line_clear(self, pose: np.ndarray, human: np.ndarray) -> bool:
+        """The arrival pull may go on: the person is near the goal, the robot repositioned, and
+        the straight walk towards the fixed point reaches the goal, the person's disk clear of
+        the map, before the rope is shorter than arrival_rope."""
+        p = self.params
+        if np.linalg.norm(human - self.goal) > p.arrival_radius or not self._repositioned(self.step * self.dt, pose):
+            return False
+        fixed = pose[:2] - self.d_cf * np.array([math.cos(pose[2]), math.sin(pose[2])])
+        rope = float(np.linalg.norm(fixed - human))
+        if rope <= p.arrival_rope:
+            return False
+        walk = human + np.linspace(0.0, 1.0, 12)[:, None] * ((rope - p.arrival_rope) / rope) * (fixed - human)
+        if self.grid.clearance(walk).min() < self.hp.geometry.r_h + 0.5 * self.hp.geometry.d_s:
+            return False
+        return bool(np.linalg.norm(walk - self.goal, axis=1).min() < 0.8 * self.goal_tolerance)
 
     def _heading_into_wall(self, human: np.ndarray, pose: np.ndarray, obs: dict[str, np.ndarray]) -> bool:
         """The shield's test: the estimated track over shield_horizon enters the margin and the

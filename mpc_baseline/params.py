@@ -143,6 +143,7 @@ class IdentificationParams:
     alpha_range: tuple[float, float] = (0.004, 0.06)  # a fit outside these is rejected (alpha, beta kept)
     beta_range: tuple[float, float] = (-0.15, 0.15)
     turn_limit: float = math.radians(25.0)  # path heading change ahead that ends the manoeuvre
+    clearance_min: float = 0.5  # m: so does a place on the person's path ahead this close to a wall
     lateral_gain: float = 1.5  # path following during the manoeuvre (1/s)
     yaw_gain: float = 2.0
 

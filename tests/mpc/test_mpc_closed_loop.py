@@ -225,3 +225,36 @@ def test_a_plan_whose_rope_crosses_a_wall_is_cut_where_it_does():
     plan.theta = np.full(N + 1, yaw + np.pi)
     assert grid.clearance(body_circles(away, yaw + np.pi, g)).min() >= g.r_d + g.d_s
     assert c._plan_clear(plan) == plan.horizon_s
+
+
+def test_the_identification_manoeuvre_ends_before_a_narrow_place():
+    """corridor is straight and 1.46 m wide (0.73 m of clearance on its centre line): the
+    manoeuvre, which has no shield, runs on; asked for 0.8 m, the same corridor ends it."""
+    c = _reset_on("corridor")
+    c.s_h = 1.0
+    assert not c._manoeuvre_ends_ahead(c.s_h + 1.4, 0.3)
+    ip = dataclasses.replace(c.config.identification, clearance_min=0.8)
+    c.config = dataclasses.replace(c.config, identification=ip)
+    assert c._manoeuvre_ends_ahead(c.s_h + 1.4, 0.3)
+
+
+def test_the_arrival_pull_needs_a_clear_straight_walk_to_the_goal():
+    """Near the goal with the robot repositioned: pull while walking the rope's line reaches
+    the goal before the rope gets short; not when the line misses it or the goal is far."""
+    c = _reset_on("corridor")
+    c.step, c.stop_t = 0, 0.0
+    human = c.path.point_at(3.0)
+    ahead = c.path.point_at(4.0) - human
+    ahead /= np.linalg.norm(ahead)
+    yaw = float(np.arctan2(ahead[1], ahead[0]))
+    pose = np.array([*(human + (1.1 + c.d_cf) * ahead), yaw])  # fixed point 1.1 m ahead
+    c.stop_target = pose.copy()
+    c.goal = human + 0.5 * ahead
+    assert c._arrival_line_clear(pose, human)
+    c.goal = human + 0.5 * np.array([ahead[1], -ahead[0]])  # beside the person, off the rope's line
+    assert not c._arrival_line_clear(pose, human)
+    c.goal = human + 2.0 * ahead  # beyond arrival_radius
+    assert not c._arrival_line_clear(pose, human)
+    c.goal = human + 0.5 * ahead
+    c.stop_target = pose + np.array([0.5, 0.0, 0.0])  # still repositioning
+    assert not c._arrival_line_clear(pose, human)
