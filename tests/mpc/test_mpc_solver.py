@@ -1,11 +1,12 @@
 """The compiled NLP functions are a pure speed-up: same plans, and a missing compiler is no error."""
 
 import dataclasses
+import os
+import shutil
 
 import numpy as np
 import pytest
 
-from mpc_baseline import solver
 from mpc_baseline.params import RobotMPCParams
 from mpc_baseline.robot_mpc import RobotMPC
 
@@ -21,6 +22,7 @@ def plan_before_wall(mpc: RobotMPC):
     return mpc.solve(np.zeros(3), ref, wall, True, u_prev=np.array([0.3, 0.0, 0.0]))
 
 
+@pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler")
 def test_compiled_solver_gives_the_same_plan_as_the_virtual_machine(tmp_path, monkeypatch):
     monkeypatch.setenv("GUIDEDOG_CACHE", str(tmp_path))
     plain, compiled = plan_before_wall(robot_mpc(False)), plan_before_wall(robot_mpc(True))
