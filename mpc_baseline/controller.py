@@ -318,6 +318,11 @@ class MPCController:
             self.F_cmd = max(min(self.F_cmd, p.stop_force), self.F_cmd - p.stop_force_rate * self.dt)
         return np.array([*u, self.F_cmd])
 
+    def _fixed_point(self, pose: np.ndarray) -> tuple[float, float]:
+        """The traction device's fixed point, d_cf behind the robot centre (guide_env.robot's
+        `fixed_point`, which this controller does not import: that module loads PyBullet)."""
+        return pose[0] - self.d_cf * math.cos(pose[2]), pose[1] - self.d_cf * math.sin(pose[2])
+
     def _arrival_line_clear(self, pose: np.ndarray, human: np.ndarray) -> bool:
         """The arrival pull may go on: the person is near the goal, the robot repositioned, and
         the straight walk towards the fixed point reaches the goal, the person's disk clear of
@@ -325,7 +330,7 @@ class MPCController:
         p = self.params
         if np.linalg.norm(human - self.goal) > p.arrival_radius or not self._repositioned(self.step * self.dt, pose):
             return False
-        fixed = pose[:2] - self.d_cf * np.array([math.cos(pose[2]), math.sin(pose[2])])
+        fixed = np.array(self._fixed_point(pose))
         rope = float(np.linalg.norm(fixed - human))
         if rope <= p.arrival_rope:
             return False
@@ -487,7 +492,7 @@ class MPCController:
         hp, p = self.hp, self.params
         N, T, g = hp.N, hp.T, hp.geometry
         need = g.r_h + 0.5 * g.d_s
-        fx, fy = pose[0] - self.d_cf * math.cos(pose[2]), pose[1] - self.d_cf * math.sin(pose[2])
+        fx, fy = self._fixed_point(pose)
         phi, l = math.atan2(fy - human[1], fx - human[0]), math.hypot(fx - human[0], fy - human[1])
         th = phi + float(wrap_angle(pose[2] - phi))
         F = np.empty(N + 1)
@@ -653,7 +658,7 @@ class MPCController:
         if t - self.last_replan_t < self.params.replan_interval:
             return
         self.last_replan_t = t
-        fx, fy = pose[0] - self.d_cf * math.cos(pose[2]), pose[1] - self.d_cf * math.sin(pose[2])
+        fx, fy = self._fixed_point(pose)
         heading = math.atan2(fy - human[1], fx - human[0])  # the human faces the pull
         try:
             self.path = plan_reference_path(self.grid, (human[0], human[1], heading), self.goal, self._path_params())

@@ -57,21 +57,21 @@ def ipopt_options(opts: IpoptOptions) -> dict:
 def ipopt_solver(name: str, nlp: dict, opts: IpoptOptions) -> ca.Function:
     """`ca.nlpsol(name, "ipopt", nlp)`, from compiled C when `opts.compiled` and a compiler work."""
     options = ipopt_options(opts)
-    solver = ca.nlpsol(name, "ipopt", nlp, options)
-    if not opts.compiled:
-        return solver
-    library = _compiled(solver, nlp)
-    return solver if library is None else ca.nlpsol(name, "ipopt", str(library), options)
+    library = _compiled(nlp, options) if opts.compiled else None
+    return ca.nlpsol(name, "ipopt", nlp if library is None else str(library), options)
 
 
 def cache_dir() -> Path:
     return Path(os.environ.get("GUIDEDOG_CACHE", Path.home() / ".cache" / "guidedog")) / "casadi"
 
 
-def _compiled(solver: ca.Function, nlp: dict) -> Path | None:
-    """Path of the shared library of `solver`'s NLP functions, compiled if not cached."""
+def _compiled(nlp: dict, options: dict) -> Path | None:
+    """Path of the shared library of the NLP's functions, compiled if not cached."""
     functions = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
-    key = hashlib.sha256(f"{ca.__version__} {CFLAGS} {functions.serialize()}".encode()).hexdigest()[:20]
+    # the Hessian's choice decides which functions the library holds; the rest of the
+    # options (iteration caps) do not change it, so both of stage 1's solvers share one
+    hessian = options["ipopt"]["hessian_approximation"]
+    key = hashlib.sha256(f"{ca.__version__} {CFLAGS} {hessian} {functions.serialize()}".encode()).hexdigest()[:20]
     folder = cache_dir()
     library = folder / f"nlp_{key}.so"
     if library.exists():
@@ -86,7 +86,7 @@ def _compiled(solver: ca.Function, nlp: dict) -> Path | None:
         with open(folder / ".lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # a second process waits for the first one's build
             if not library.exists():
-                _build(solver, library, compiler)
+                _build(nlp, options, library, compiler)
     except (OSError, subprocess.CalledProcessError) as err:
         warnings.warn(f"compiling the MPC's NLP failed ({err}): it runs uncompiled (same results, slower)",
                       RuntimeWarning, stacklevel=3)
@@ -94,7 +94,8 @@ def _compiled(solver: ca.Function, nlp: dict) -> Path | None:
     return library
 
 
-def _build(solver: ca.Function, library: Path, compiler: str) -> None:
+def _build(nlp: dict, options: dict, library: Path, compiler: str) -> None:
+    solver = ca.nlpsol("nlp", "ipopt", nlp, options)  # only to generate its functions' C
     with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
         source = Path(tmp) / "nlp.c"
         with contextlib.chdir(tmp):  # casadi writes into the working directory
