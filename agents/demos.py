@@ -149,7 +149,7 @@ def run_episode(job: Job) -> Demos:
             if getattr(expert, "fcd_hold", False):
                 raise ValueError(f"expert {job.expert!r} asks to hold the reel, which no policy action can; use one that does not")
             use_expert = driver is None or rng.random() < job.beta
-            action = label if use_expert else driver.act_flat(flat)
+            action = label if use_expert else driver.act(obs)
             obs_l.append(flat), act_l.append(label)
             obs, reward, terminated, truncated, step_info = env.step(action)
             rew_l.append(reward)

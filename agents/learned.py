@@ -4,7 +4,8 @@ A *policy folder* holds ``model.zip`` (a stable-baselines3 PPO save) and ``vecno
 (the VecNormalize statistics it was trained with). :class:`PolicyController` flattens the Dict
 observation exactly as ``obs_mode="flat"`` does, normalises it with those statistics, runs the
 actor's mean (deterministic) and clips to [-1, 1], so the same object runs in ``evaluate.py``
-and ``deploy.py`` without any env wrapper.
+and ``deploy.py`` without any env wrapper. Its velocity command then passes the
+:class:`~agents.shield.BrakingShield` (map and localization, as the MPC's obstacle rows use).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from agents.shield import BrakingShield
 from guide_env.config import EnvConfig
 from guide_env.controller import ScenarioInfo
 from guide_env.observation import FLAT_KEYS, observation_space
@@ -74,25 +76,36 @@ def load_policy(folder: str | Path):
 
 
 class PolicyController:
-    """A trained SB3 actor as a guide_env Controller (deterministic, normalisation included)."""
+    """A trained SB3 actor as a guide_env Controller: normalisation, deterministic actor, shield.
+
+    ``shield=False`` sends the actor's actions as they are (the ablation).
+    """
 
     name = "ppo"
 
-    def __init__(self, folder: str | Path = PRETRAINED) -> None:
+    def __init__(self, folder: str | Path = PRETRAINED, shield: bool = True) -> None:
         self.folder = Path(folder)
         self.policy, self.normalise = load_policy(self.folder)
         self.space = flat_space()
+        self.use_shield = shield
+        self.shield: BrakingShield | None = None
 
     def reset(self, info: ScenarioInfo) -> None:
         self.space = flat_space(info.config)
+        self.shield = BrakingShield(info) if self.use_shield else None
+
+    @property
+    def stats(self) -> dict[str, int]:
+        return {"shield_interventions": self.shield.interventions if self.shield else 0}
 
     @torch.inference_mode()
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        return self.act_flat(flatten_observation(observation, self.space))
+        action = self.act_flat(flatten_observation(observation, self.space))
+        return action if self.shield is None else self.shield(action, observation)
 
     @torch.inference_mode()
     def act_flat(self, flat: np.ndarray) -> np.ndarray:
-        """Action of an already flattened (not yet normalised) observation."""
+        """The actor's action of an already flattened (not yet normalised) observation, unshielded."""
         x = torch.from_numpy(self.normalise(np.asarray(flat, dtype=np.float32)))[None]
         p = self.policy
         mean = p.action_net(p.mlp_extractor.forward_actor(p.extract_features(x, p.pi_features_extractor)))

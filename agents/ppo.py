@@ -30,7 +30,8 @@ from stable_baselines3.common.vec_env import (
 )
 
 import guide_env  # noqa: F401  (registers GuideDog-v0)
-from agents.learned import MODEL_FILE, NORM_FILE, flat_space
+from agents.learned import MODEL_FILE, NORM_FILE, flat_space, flatten_observation
+from agents.shield import BrakingShield
 from guide_env import metrics as M
 from guide_env.config import build, load_env_config
 from guide_env.fileio import atomic_write
@@ -50,6 +51,7 @@ class TrainingConfig:
     scenarios: list[str] = field(default_factory=lambda: ["corridor", "l_turn", "doorway", "random_office"])
     train_seeds: tuple[int, int] = (0, 100_000)
     office_pool: int = 8  # random_office maps per training env (generating one costs seconds)
+    shield: bool = True  # PPO's actions pass the learned controllers' braking shield
     eval_seed: int = 1_000_000
     eval_scenarios: list[str] = field(default_factory=lambda: ["corridor", "l_turn", "doorway", "random_office"])
     eval_episodes: int = 4
@@ -179,21 +181,27 @@ class ScenarioMixEnv(gym.Env):
     One GuideEnv per map is kept, so built worlds are reused. ``random_office`` draws from a
     pool of ``office_pool`` offices (seeds from the training range, drawn by this env's
     stream): generating an office costs up to ~10 s, longer than most episodes. An office
-    without a feasible reference path is replaced in the pool.
+    without a feasible reference path is replaced in the pool. With ``shield`` the actions
+    pass the :class:`~agents.shield.BrakingShield`, as the learned controllers' do, so PPO
+    learns in the loop it is deployed in.
     """
 
     def __init__(self, scenarios: list[str], seed_range: tuple[int, int], env_kwargs: dict[str, Any] | None = None,
-                 office_pool: int = 8) -> None:
+                 office_pool: int = 8, shield: bool = False) -> None:
         if not scenarios:
             raise ValueError("scenarios is empty; name at least one training scenario")
         if office_pool < 1:
             raise ValueError(f"office_pool must be >= 1, got {office_pool}")
         self.scenarios, self.seed_range, self.office_pool = list(scenarios), tuple(seed_range), int(office_pool)
-        self.env_kwargs = {**(env_kwargs or {}), "obs_mode": "flat"}
+        # dict observations inside: the shield needs the pose, the policy gets them flattened
+        self.env_kwargs = {**(env_kwargs or {}), "obs_mode": "dict"}
         self.envs: dict[str, gym.Env] = {}
         self.offices: list[str] = []
-        cfg = load_env_config(None, **self.env_kwargs)
-        self.observation_space = gym.spaces.flatten_space(flat_space(cfg))
+        self.space = flat_space(load_env_config(None, **self.env_kwargs))
+        self.observation_space = gym.spaces.flatten_space(self.space)
+        self.use_shield = shield
+        self.shield: BrakingShield | None = None
+        self.last_obs: dict[str, np.ndarray] = {}
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
         self.current: gym.Env | None = None
         self.current_name = ""
@@ -219,7 +227,7 @@ class ScenarioMixEnv(gym.Env):
             episode_seed = int(self.np_random.integers(*self.seed_range))
             try:
                 self.current, self.current_name = self._env(key), name
-                obs, info = self.current.reset(seed=episode_seed)
+                self.last_obs, info = self.current.reset(seed=episode_seed)
             except (PlanningError, MapError):
                 # An office with no reference path the robot can follow: replace it in the pool.
                 self.skipped += 1
@@ -229,25 +237,33 @@ class ScenarioMixEnv(gym.Env):
                     if env is not None:
                         env.close()
                 continue
-            return obs, {**info, "scenario_name": name, "map": key, "skipped_seeds": self.skipped}
+            self.shield = BrakingShield(info["scenario"]) if self.use_shield else None
+            return self._flat(), {**info, "scenario_name": name, "map": key, "skipped_seeds": self.skipped}
         raise RuntimeError(f"{MAX_DRAWS} scenario draws in a row had no feasible reference path; check training.scenarios")
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = self.current.step(action)
+        if self.shield is not None:
+            action = self.shield(np.clip(action, -1.0, 1.0), self.last_obs)
+        self.last_obs, reward, terminated, truncated, info = self.current.step(action)
         if terminated or truncated:
             info["scenario_name"] = self.current_name
-        return obs, reward, terminated, truncated, info
+            info["shield_interventions"] = self.shield.interventions if self.shield else 0
+        return self._flat(), reward, terminated, truncated, info
+
+    def _flat(self) -> np.ndarray:
+        return flatten_observation(self.last_obs, self.space)
 
     def close(self) -> None:
         for env in self.envs.values():
             env.close()
 
 
-def _env_thunk(scenarios: list[str], seed_range: tuple[int, int], env_kwargs: dict[str, Any], office_pool: int):
+def _env_thunk(scenarios: list[str], seed_range: tuple[int, int], env_kwargs: dict[str, Any], office_pool: int,
+               shield: bool):
     def make() -> gym.Env:
         # Ctrl-C is the trainer's to handle (it saves); a worker dying first would break the pipes.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        return Monitor(ScenarioMixEnv(scenarios, seed_range, env_kwargs, office_pool))
+        return Monitor(ScenarioMixEnv(scenarios, seed_range, env_kwargs, office_pool, shield))
 
     return make
 
@@ -257,7 +273,7 @@ def make_vec_env(cfg: TrainConfig, n_envs: int) -> VecEnv:
     if n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     t = cfg.training
-    thunks = [_env_thunk(t.scenarios, t.train_seeds, cfg.env_kwargs, t.office_pool) for _ in range(n_envs)]
+    thunks = [_env_thunk(t.scenarios, t.train_seeds, cfg.env_kwargs, t.office_pool, t.shield) for _ in range(n_envs)]
     return SubprocVecEnv(thunks, start_method="spawn") if n_envs > 1 else DummyVecEnv(thunks)
 
 

@@ -1,0 +1,88 @@
+"""A braking shield for learned controllers: never command a motion the robot cannot stop from.
+
+The MPC keeps the robot off walls with obstacle constraints; a policy has only what it learned.
+Each step the shield takes the policy's velocity command and checks, on the map with the
+robot's localization, the trajectory "this command for one control step, then braking at the
+env's rate limits to a stop". If the robot's two body circles keep ``margin`` from every wall
+along it, the command passes unchanged; otherwise the largest safe fraction of it is sent
+(a fraction of 0 is a stop). The rope can still drag a stopped robot closer, so once a circle
+is inside the margin (or no fraction is safe) the shield escapes instead: it drops the part of
+the command towards the nearest wall point, pushes away in proportion to the intrusion and
+holds the heading. The force command is never changed: easing the pull is the policy's call.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from guide_env.controller import ActionScale, ScenarioInfo
+
+FRACTIONS = np.array([1.0, 0.75, 0.5, 0.25, 0.0])
+
+
+class BrakingShield:
+    """Scales (vx, vy, yaw_rate) commands down until a braking stop stays ``margin`` off walls.
+
+    ``radius`` is the MPC's robot circle (``geometry.r_d``), which covers the chassis corners.
+    """
+
+    def __init__(self, info: ScenarioInfo, radius: float = 0.235, margin: float = 0.05,
+                 escape_gain: float = 2.0) -> None:
+        r = info.config.robot
+        self.grid, self.dt, self.offset = info.grid, info.dt, r.body_circle_offset
+        self.scale = ActionScale.from_config(info.config)
+        self.needed, self.escape_gain = radius + margin, escape_gain
+        self.step_change = np.asarray(r.accel_max, dtype=float) * info.dt
+        # steps to brake from the fastest command on the slowest axis, plus the commanded step
+        speeds = np.array([max(r.vx_max, -r.vx_min), r.vy_max, r.yaw_rate_max])
+        self.steps = 1 + int(np.ceil((speeds / self.step_change).max()))
+        self.interventions = 0
+
+    def __call__(self, action: np.ndarray, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """The shielded env action (-1..1)^4 of ``action``, from the observation's pose and velocity."""
+        command = self.scale.to_command(np.asarray(action, dtype=float))
+        command[:3] = self.filter(observation["robot_pose"], observation["robot_velocity"], command)
+        return self.scale.to_action(command)
+
+    def filter(self, pose: np.ndarray, velocity: np.ndarray, command: np.ndarray) -> np.ndarray:
+        """The safe (vx, vy, yaw_rate) nearest ``command``, from ``pose`` (x, y, yaw) moving at ``velocity``."""
+        pose, command = np.asarray(pose, float), np.asarray(command, float)[:3]
+        circles = self._circle_clearance(pose[None])[0]
+        if circles.min() >= self.needed:
+            safe = self._clearances(pose, np.asarray(velocity, float)[:3], FRACTIONS[:, None] * command) >= self.needed
+            if safe.any():
+                best = int(np.argmax(safe))
+                self.interventions += int(best > 0)
+                return FRACTIONS[best] * command
+        self.interventions += 1
+        return self._escape(pose, command, int(np.argmin(circles)), float(circles.min()))
+
+    def _escape(self, pose: np.ndarray, command: np.ndarray, circle: int, clearance: float) -> np.ndarray:
+        """``command`` without its approach to the wall nearest ``circle``, plus a push away from it."""
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        centre = pose[:2] + (self.offset if circle == 0 else -self.offset) * np.array([c, s])
+        away = centre - self.grid.nearest_obstacles(centre, 1)[0]
+        norm = float(np.linalg.norm(away))
+        if norm < 1e-9:
+            return np.zeros(3)
+        n = np.array([c * away[0] + s * away[1], -s * away[0] + c * away[1]]) / norm  # robot frame
+        v = command[:2] - min(0.0, float(n @ command[:2])) * n + self.escape_gain * max(self.needed - clearance, 0.0) * n
+        return np.array([v[0], v[1], 0.0])
+
+    def _clearances(self, pose: np.ndarray, v0: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """Least body-circle clearance along each target's command-then-brake trajectory."""
+        v1 = v0 + np.clip(targets - v0, -self.step_change, self.step_change)  # (C, 3)
+        k = np.arange(self.steps)[None, :, None]  # step 0 runs at v1, then braking
+        v = np.sign(v1)[:, None, :] * np.maximum(np.abs(v1)[:, None, :] - k * self.step_change, 0.0)  # (C, K, 3)
+        yaw = pose[2] + np.cumsum(v[..., 2], axis=1) * self.dt
+        c, s = np.cos(yaw), np.sin(yaw)
+        x = pose[0] + np.cumsum(c * v[..., 0] - s * v[..., 1], axis=1) * self.dt
+        y = pose[1] + np.cumsum(s * v[..., 0] + c * v[..., 1], axis=1) * self.dt
+        poses = np.stack([x, y, yaw], axis=-1)  # (C, K, 3)
+        return self._circle_clearance(poses).min(axis=(1, 2))
+
+    def _circle_clearance(self, poses: np.ndarray) -> np.ndarray:
+        """Clearance (..., 2) of the two body circles' centres at ``poses`` (..., 3)."""
+        e = np.stack([np.cos(poses[..., 2]), np.sin(poses[..., 2])], axis=-1)[..., None, :]
+        centres = poses[..., None, :2] + np.array([self.offset, -self.offset])[:, None] * e
+        return self.grid.clearance(centres)
