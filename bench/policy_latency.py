@@ -2,8 +2,8 @@
 """Per-step action latency of the PPO controller against the MPC, one observation at a time. Prints JSON.
 
 Both controllers act on the observations of one MPC episode on corridor (CPU, one torch
-thread). ppo's figure is the whole ``act``: flattening, normalisation, actor forward and
-clipping to the action box. Without a trained policy folder an untrained one of the
+thread). ppo's figure is the whole ``act``: flattening, normalisation, actor forward,
+clipping to the action box and the braking shield. Without a trained policy folder an untrained one of the
 configured architecture is timed (latency does not depend on the weights).
 """
 

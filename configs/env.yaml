@@ -70,9 +70,11 @@ sensors:
 # seconds and metres; time_limit ends the episode as truncated
 episode: {time_limit: 150.0, goal_tolerance: 0.5, end_on_rope_contact: false, waypoints: 5,
   waypoint_spacing: 0.5, history: 4, initial_rope_length: 1.1}
-# weights of each reward term, and the scales that make each comfort cost of order 1 per episode
-reward: {progress: 1.0, force_rate: 0.5, heading_rate: 0.5, over_fmax: 0.5, state_change: 0.05,
-  collision: 1.0, rope_contact: 0.01, success: 1.0, force_rate_scale: 10.0, heading_rate_scale: 0.2,
+# weights of each reward term, and the scales that make each comfort cost of order 0.1-1 per
+# episode at the simulated MPC's levels: guiding like the MPC returns about +2, standing still 0,
+# a collision less than 0 (comfort costs must never make doing nothing the best policy)
+reward: {progress: 1.0, force_rate: 0.5, heading_rate: 0.5, over_fmax: 0.5, state_change: 0.02,
+  collision: 2.0, rope_contact: 0.01, success: 2.0, force_rate_scale: 30.0, heading_rate_scale: 0.5,
   f_max: 40.0}
 # A* lattice: human step (m), heading quantum and bound (deg), safety margin d_s (m)
 planner: {step_length: 0.25, heading_increment_deg: 7.5, max_dtheta_deg: 30.0, safety_margin: 0.1}

@@ -132,13 +132,14 @@ class RewardConfig:
     force_rate: float = 0.5
     heading_rate: float = 0.5
     over_fmax: float = 0.5
-    state_change: float = 0.05
-    collision: float = 1.0
+    state_change: float = 0.02
+    collision: float = 2.0
     rope_contact: float = 0.01
-    success: float = 1.0
-    # Scales that make each comfort cost of order 1 per episode at Table I's levels.
-    force_rate_scale: float = 10.0
-    heading_rate_scale: float = 0.2
+    success: float = 2.0
+    # Scales that make each comfort cost of order 0.1-1 per episode at the simulated MPC's levels
+    # (~20 N/s, ~0.35 rad/s; Table I's 6.4 N/s and 0.1 rad/s made standing still the best return).
+    force_rate_scale: float = 30.0
+    heading_rate_scale: float = 0.5
     f_max: float = 40.0
 
 
