@@ -33,11 +33,11 @@ def _mpc(_: str | None) -> Controller:
     return MPCController()
 
 
-def _learned(default_folder: str, kind: str) -> Callable[[str | None], Controller]:
+def _learned(default_folder: str, kind: str, shield: bool = True) -> Callable[[str | None], Controller]:
     def make(folder: str | None) -> Controller:
         from agents.learned import REPO, PolicyController
 
-        controller = PolicyController(folder or REPO / default_folder)
+        controller = PolicyController(folder or REPO / default_folder, shield=shield)
         controller.name = kind
         return controller
 
@@ -53,6 +53,8 @@ REGISTRY: dict[str, ControllerSpec] = {
     "baseline_inelastic": ControllerSpec(_baseline, {"traction": "inelastic"}, "path follower, inelastic leash"),
     "ppo": ControllerSpec(_learned("agents/pretrained/ppo_guidedog", "ppo"), {"traction": "fcd"},
                           "PPO fine-tuned from BC+DAgger of the MPC (ppo:FOLDER loads another policy folder)"),
+    "ppo_unshielded": ControllerSpec(_learned("agents/pretrained/ppo_guidedog", "ppo_unshielded", shield=False),
+                                     {"traction": "fcd"}, "ppo without its shield, the ablation (ppo_unshielded:FOLDER)"),
     "bc": ControllerSpec(_learned("agents/pretrained/ppo_guidedog/bc", "bc"), {"traction": "fcd"},
                          "BC+DAgger clone of the MPC, no RL (bc:FOLDER loads another)"),
     "ppo_scratch": ControllerSpec(_learned("agents/pretrained/ppo_scratch", "ppo_scratch"), {"traction": "fcd"},

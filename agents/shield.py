@@ -5,8 +5,8 @@ Each step the shield takes the policy's velocity command and checks, on the map 
 robot's localization, the trajectory "this command for one control step, then braking at the
 env's rate limits to a stop". If the robot's two body circles keep ``margin`` from every wall
 along it, the command passes unchanged; otherwise the largest safe fraction of it is sent
-(a fraction of 0 is a stop). The rope can still drag a stopped robot closer, so once a circle
-is inside the margin (or no fraction is safe) the shield escapes instead: it drops the part of
+(a fraction of 0 is a stop; with none safe, the one keeping most clearance). The rope can
+still drag a stopped robot closer, so once a circle is inside the margin the shield escapes: it drops the part of
 the command towards the nearest wall point, pushes away in proportion to the intrusion and
 holds the heading. The force command is never changed: easing the pull is the policy's call.
 """
@@ -41,21 +41,23 @@ class BrakingShield:
     def __call__(self, action: np.ndarray, observation: dict[str, np.ndarray]) -> np.ndarray:
         """The shielded env action (-1..1)^4 of ``action``, from the observation's pose and velocity."""
         command = self.scale.to_command(np.asarray(action, dtype=float))
-        command[:3] = self.filter(observation["robot_pose"], observation["robot_velocity"], command)
+        # the env rate-limits its command state (the last entry of the history), not the velocity
+        command[:3] = self.filter(observation["robot_pose"], observation["action_history"][-1], command)
         return self.scale.to_action(command)
 
-    def filter(self, pose: np.ndarray, velocity: np.ndarray, command: np.ndarray) -> np.ndarray:
-        """The safe (vx, vy, yaw_rate) nearest ``command``, from ``pose`` (x, y, yaw) moving at ``velocity``."""
+    def filter(self, pose: np.ndarray, current: np.ndarray, command: np.ndarray) -> np.ndarray:
+        """The safe (vx, vy, yaw_rate) nearest ``command``, from ``pose`` (x, y, yaw) and the env's
+        current (rate-limited) command ``current``."""
         pose, command = np.asarray(pose, float), np.asarray(command, float)[:3]
         circles = self._circle_clearance(pose[None])[0]
-        if circles.min() >= self.needed:
-            safe = self._clearances(pose, np.asarray(velocity, float)[:3], FRACTIONS[:, None] * command) >= self.needed
-            if safe.any():
-                best = int(np.argmax(safe))
-                self.interventions += int(best > 0)
-                return FRACTIONS[best] * command
-        self.interventions += 1
-        return self._escape(pose, command, int(np.argmin(circles)), float(circles.min()))
+        if circles.min() < self.needed:
+            self.interventions += 1
+            return self._escape(pose, command, int(np.argmin(circles)), float(circles.min()))
+        clearance = self._clearances(pose, np.asarray(current, float)[:3], FRACTIONS[:, None] * command)
+        safe = clearance >= self.needed
+        best = int(np.argmax(safe)) if safe.any() else int(np.argmax(clearance))  # else: the least bad
+        self.interventions += int(best > 0)
+        return FRACTIONS[best] * command
 
     def _escape(self, pose: np.ndarray, command: np.ndarray, circle: int, clearance: float) -> np.ndarray:
         """``command`` without its approach to the wall nearest ``circle``, plus a push away from it."""
