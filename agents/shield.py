@@ -6,9 +6,10 @@ robot's localization, the trajectory "this command for one control step, then br
 env's rate limits to a stop". If the robot's two body circles keep ``margin`` from every wall
 along it, the command passes unchanged; otherwise the largest safe fraction of it is sent
 (a fraction of 0 is a stop; with none safe, the one keeping most clearance). The rope can
-still drag a stopped robot closer, so once a circle is inside the margin the shield escapes: it drops the part of
-the command towards the nearest wall point, pushes away in proportion to the intrusion and
-holds the heading. The force command is never changed: easing the pull is the policy's call.
+still drag a stopped robot closer, so once a circle is inside the margin the shield escapes:
+it drops the part of the command towards the nearest wall point and any yaw rate swinging
+that circle towards it, and pushes (and turns) away in proportion to the intrusion. The
+force command is never changed: easing the pull is the policy's call.
 """
 
 from __future__ import annotations
@@ -68,8 +69,13 @@ class BrakingShield:
         if norm < 1e-9:
             return np.zeros(3)
         n = np.array([c * away[0] + s * away[1], -s * away[0] + c * away[1]]) / norm  # robot frame
-        v = command[:2] - min(0.0, float(n @ command[:2])) * n + self.escape_gain * max(self.needed - clearance, 0.0) * n
-        return np.array([v[0], v[1], 0.0])
+        intrusion = max(self.needed - clearance, 0.0)
+        v = command[:2] - min(0.0, float(n @ command[:2])) * n + self.escape_gain * intrusion * n
+        # a yaw rate w moves the circle by (0, k w offset) in the robot frame: keep it only turning away
+        k = 1.0 if circle == 0 else -1.0
+        w = command[2] if k * command[2] * n[1] > 0.0 else 0.0
+        w += k * np.sign(n[1]) * self.escape_gain * intrusion / self.offset
+        return np.array([v[0], v[1], w])
 
     def _clearances(self, pose: np.ndarray, v0: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """Least body-circle clearance along each target's command-then-brake trajectory."""

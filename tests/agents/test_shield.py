@@ -54,11 +54,12 @@ def test_full_speed_at_a_wall_stops_short_of_it(shield_factory):
     assert end[1] > start[1] + 0.1 and shield.interventions > 0  # it did approach, then held
 
 
-def test_inside_the_margin_it_backs_away_and_holds_the_heading(shield_factory):
+def test_inside_the_margin_it_backs_away_without_turning_into_the_wall(shield_factory):
     shield = shield_factory()
-    pose = np.array([5.0, 2.05, math.pi / 2])  # front circle 0.27 m from the wall, inside 0.285
+    pose = np.array([5.0, 2.05, math.pi / 2])  # front circle 0.27 m from the wall ahead, inside 0.285
     safe = shield.filter(pose, np.zeros(3), np.array([0.5, 0.1, 0.8]))
-    assert safe[0] < 0.0 and safe[2] == 0.0  # forward (towards the wall) became backward
+    assert safe[0] < 0.0  # forward (towards the wall) became backward
+    assert abs(safe[2]) < 0.2  # the commanded turn is dropped (what is left turns away from the wall point)
     assert 0.0 < safe[1] <= 0.1  # motion along the wall is kept (the wall point is a cell centre)
 
 
@@ -73,3 +74,10 @@ def test_shielded_training_env_matches_the_flat_space():
         done = terminated or truncated
     assert info["shield_interventions"] >= 0
     env.close()
+
+
+def test_a_circle_crabbing_along_a_wall_turns_away_from_it(shield_factory):
+    shield = shield_factory()
+    pose = np.array([5.0, 1.3, -0.8])  # heading into the wall at y = 1.0, front circle inside the margin
+    safe = shield.filter(pose, np.zeros(3), np.array([0.3, 0.3, -0.5]))
+    assert safe[2] > 0.0  # the commanded clockwise turn would swing the front circle into the wall
