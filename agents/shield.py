@@ -36,11 +36,12 @@ class BrakingShield:
         self.step_change = np.asarray(r.accel_max, dtype=float) * info.dt
         # steps to brake from the fastest command on the slowest axis, plus the commanded step
         speeds = np.array([max(r.vx_max, -r.vx_min), r.vy_max, r.yaw_rate_max])
-        self.steps = 1 + int(np.ceil((speeds / self.step_change).max()))
+        steps = 1 + int(np.ceil((speeds / self.step_change).max()))
+        self.braked = np.arange(steps)[None, :, None] * self.step_change  # step 0 runs at v1, then braking
         self.interventions = 0
 
     def __call__(self, action: np.ndarray, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """The shielded env action (-1..1)^4 of ``action``, from the observation's pose and velocity."""
+        """The shielded env action (-1..1)^4 of ``action``, from the observation's pose and command state."""
         command = self.scale.to_command(np.asarray(action, dtype=float))
         # the env rate-limits its command state (the last entry of the history), not the velocity
         command[:3] = self.filter(observation["robot_pose"], observation["action_history"][-1], command)
@@ -50,7 +51,7 @@ class BrakingShield:
         """The safe (vx, vy, yaw_rate) nearest ``command``, from ``pose`` (x, y, yaw) and the env's
         current (rate-limited) command ``current``."""
         pose, command = np.asarray(pose, float), np.asarray(command, float)[:3]
-        circles = self._circle_clearance(pose[None])[0]
+        circles = self.grid.clearance(self._centres(np.array(complex(pose[0], pose[1])), np.exp(1j * np.array(pose[2]))))
         if circles.min() < self.needed:
             self.interventions += 1
             return self._escape(pose, command, int(np.argmin(circles)), float(circles.min()))
@@ -80,17 +81,13 @@ class BrakingShield:
     def _clearances(self, pose: np.ndarray, v0: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """Least body-circle clearance along each target's command-then-brake trajectory."""
         v1 = v0 + np.clip(targets - v0, -self.step_change, self.step_change)  # (C, 3)
-        k = np.arange(self.steps)[None, :, None]  # step 0 runs at v1, then braking
-        v = np.sign(v1)[:, None, :] * np.maximum(np.abs(v1)[:, None, :] - k * self.step_change, 0.0)  # (C, K, 3)
+        v = np.sign(v1)[:, None, :] * np.maximum(np.abs(v1)[:, None, :] - self.braked, 0.0)  # (C, K, 3)
         yaw = pose[2] + np.cumsum(v[..., 2], axis=1) * self.dt
-        c, s = np.cos(yaw), np.sin(yaw)
-        x = pose[0] + np.cumsum(c * v[..., 0] - s * v[..., 1], axis=1) * self.dt
-        y = pose[1] + np.cumsum(s * v[..., 0] + c * v[..., 1], axis=1) * self.dt
-        poses = np.stack([x, y, yaw], axis=-1)  # (C, K, 3)
-        return self._circle_clearance(poses).min(axis=(1, 2))
+        heading = np.exp(1j * yaw)  # positions and headings as complex numbers: fewer array operations
+        z = complex(pose[0], pose[1]) + np.cumsum(heading * (v[..., 0] + 1j * v[..., 1]), axis=1) * self.dt
+        return self.grid.clearance(self._centres(z, heading)).min(axis=(1, 2))
 
-    def _circle_clearance(self, poses: np.ndarray) -> np.ndarray:
-        """Clearance (..., 2) of the two body circles' centres at ``poses`` (..., 3)."""
-        e = np.stack([np.cos(poses[..., 2]), np.sin(poses[..., 2])], axis=-1)[..., None, :]
-        centres = poses[..., None, :2] + np.array([self.offset, -self.offset])[:, None] * e
-        return self.grid.clearance(centres)
+    def _centres(self, z: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Centres (..., 2, 2) of the two body circles at complex positions ``z`` with unit ``heading``."""
+        c = z[..., None] + np.array([self.offset, -self.offset]) * heading[..., None]
+        return np.stack([c.real, c.imag], axis=-1)

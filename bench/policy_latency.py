@@ -76,15 +76,17 @@ def main() -> None:
             break
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.policy if (args.policy / MODEL_FILE).exists() else _untrained_policy(Path(tmp), args.config)
-        ppo = PolicyController(folder)
-        ppo.reset(info["scenario"])
+        ppo, actor = PolicyController(folder), PolicyController(folder, shield=False)
+        ppo.reset(info["scenario"]), actor.reset(info["scenario"])
         ppo_us = _median_us(ppo.act, observations, args.repeats)
+        actor_us = _median_us(actor.act, observations, args.repeats)
     env.close()
     mpc_us = 1e6 * float(np.median(mpc_times))
     print(json.dumps({
         "policy": str(folder) if folder == args.policy else "untrained (configured architecture)",
         "observations": len(observations),
         "ppo_median_ms": round(ppo_us / 1e3, 4),
+        "ppo_unshielded_median_ms": round(actor_us / 1e3, 4),
         "mpc_median_ms": round(mpc_us / 1e3, 3),
         "speedup": round(mpc_us / ppo_us, 1),
         "torch_threads": torch.get_num_threads(),

@@ -35,7 +35,8 @@ def _drive(shield: BrakingShield, pose: np.ndarray, command: np.ndarray, steps: 
         v = v + np.clip(target - v, -shield.step_change, shield.step_change)
         c, s = math.cos(pose[2]), math.sin(pose[2])
         pose = pose + DT * np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
-        least = min(least, float(shield._circle_clearance(pose[None]).min()))
+        centres = shield._centres(np.array(complex(pose[0], pose[1])), np.exp(1j * np.array(pose[2])))
+        least = min(least, float(shield.grid.clearance(centres).min()))
     return pose, least
 
 
