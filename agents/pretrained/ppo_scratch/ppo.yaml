@@ -37,9 +37,9 @@ training:
 
 demos:
   expert: mpc                     # the MPC without its reel-holding identification manoeuvre
-  episodes: 36
+  episodes: 60
   episodes_per_shard: 1
-  scenarios: [corridor, l_turn, doorway]   # the MPC runs ~15 steps/s on random_office
+  scenarios: [corridor, l_turn, doorway, random_office]  # offices: new maps each seed (~25 MPC steps/s)
 
 bc:
   epochs: 40
@@ -50,8 +50,8 @@ bc:
   min_log_std: -1.6
 
 dagger:
-  rounds: 2
-  episodes: 10
+  rounds: 3
+  episodes: 16
   beta: 0.0
   beta_decay: 0.5
   epochs: 20
