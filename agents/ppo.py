@@ -243,7 +243,7 @@ class ScenarioMixEnv(gym.Env):
 
     def step(self, action):
         if self.shield is not None:
-            action = self.shield(np.clip(action, -1.0, 1.0), self.last_obs)
+            action = self.shield(action, self.last_obs)  # its ActionScale clips to the box
         self.last_obs, reward, terminated, truncated, info = self.current.step(action)
         if terminated or truncated:
             info["scenario_name"] = self.current_name
