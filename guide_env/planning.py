@@ -163,6 +163,17 @@ class ReferencePath:
             raise ValueError(f"need count >= 0 and spacing > 0, got {count}, {spacing}")
         return self.point_at(s + spacing * np.arange(1, count + 1)).reshape(count, 2)
 
+    def distance_to(self, xy: np.ndarray) -> np.ndarray:
+        """Distance (m) of each point of xy (n, 2) to the path's polyline, shape (n,)."""
+        p = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if len(self.points) == 1:
+            return np.linalg.norm(p - self.points[0, :2], axis=1)
+        a, b = self.points[:-1, :2], self.points[1:, :2]
+        ab = b - a
+        den = np.maximum((ab * ab).sum(axis=1), 1e-18)
+        t = np.clip(((p[:, None] - a) * ab).sum(axis=2) / den, 0.0, 1.0)
+        return np.sqrt(((a + t[..., None] * ab - p[:, None]) ** 2).sum(axis=2).min(axis=1))
+
     def project(self, xy: np.ndarray, hint_s: float | None = None, window: float = 2.0) -> float:
         """Arc length of the path point nearest to xy.
 

@@ -88,6 +88,12 @@ class ControllerParams:
     arrival_radius: float = 1.0
     arrival_force: float = 10.0  # N, over F_th: they walk at alpha F + beta
     arrival_rope: float = 0.8  # m from the person to the fixed point (robot contact at ~0.67 m)
+    # plans and reposition poses keep the robot's centre this near the reference path while
+    # more than route_free_near_goal of it is left: else the door across a corridor lures the
+    # robot in (free space a rope length from a person leaving a room) and the person then
+    # stands in the corridor between it and the way on
+    route_width: float = 1.0
+    route_free_near_goal: float = 3.0
     def __post_init__(self) -> None:
         for name in ("plan_every", "max_planner_failures", "max_robot_failures"):
             if getattr(self, name) < 1:
@@ -475,6 +481,8 @@ class MPCController:
             for yaw in (phi + lean, phi, phi + 0.5 * lean, phi + math.pi / 6, phi - math.pi / 6,
                         phi + math.pi / 3, phi - math.pi / 3):
                 xd = xf + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])
+                if not self._on_route(xd[None])[0]:
+                    continue
                 clear = float(self.grid.clearance(body_circles(xd, yaw, g)).min())
                 if clear >= g.r_d + g.d_s + p.sight_room:
                     return np.array([xd[0], xd[1], yaw])
@@ -593,8 +601,15 @@ class MPCController:
         frac = np.linspace(0.0, 1.0, 12)[None, :, None]
         rope = plan.xh[1:, None, :] + frac * (xf - plan.xh[1:])[:, None, :]
         ok_r = self.grid.clearance(rope.reshape(-1, 2)).reshape(len(xf), -1).min(axis=1) >= 0.5 * g.rope_clearance
-        bad = np.flatnonzero(~(ok_h & ok_d & ok_r))
+        bad = np.flatnonzero(~(ok_h & ok_d & ok_r & self._on_route(plan.xd[1:])))
         return plan.horizon_s if len(bad) == 0 else float(bad[0]) * self.hp.T
+
+    def _on_route(self, xd: np.ndarray) -> np.ndarray:
+        """Per robot position (n, 2): within route_width of the reference path, or the goal near."""
+        p = self.params
+        if self.path.length - self.s_h < p.route_free_near_goal:
+            return np.ones(len(xd), dtype=bool)
+        return self.path.distance_to(xd) <= p.route_width
 
     def _robot_obstacles(self, pose: np.ndarray, human: np.ndarray) -> np.ndarray:
         """Stage 2's points: the map near the robot and a ring round the estimated human, of a

@@ -128,6 +128,8 @@ def test_reference_path_helpers() -> None:
     assert path.waypoints_ahead(0.0, 0, 0.5).shape == (0, 2)
     assert path.project((1.5, -0.3)) == pytest.approx(1.5)
     assert path.project((2.4, 0.8)) == pytest.approx(2.8)
+    assert np.allclose(path.distance_to([(1.5, -0.3), (2.4, 0.8), (3.0, 2.0), (-1.0, 0.0)]),
+                       [0.3, 0.4, math.sqrt(2.0), 1.0])
 
 
 def test_project_with_hint_follows_a_path_that_doubles_back() -> None:
