@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from agents.ppo import BCRegularisedPPO, ScenarioMixEnv, load_train_config, ppo_kwargs
@@ -63,6 +64,7 @@ def test_bc_term_decays_and_pulls_toward_the_demos():
                        norm_obs=True, norm_reward=False)
     model = BCRegularisedPPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=2, seed=0, device="cpu",
                              policy_kwargs={"net_arch": [16]})
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default leaves a folder in /tmp
     obs = np.random.default_rng(0).normal(size=(256, env.observation_space.shape[0])).astype(np.float32)
     target = np.full((256, 4), 0.7, np.float32)
     model.set_demos(obs, target, coef=50.0, decay_steps=1000, batch_size=64)
