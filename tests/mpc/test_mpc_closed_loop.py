@@ -258,3 +258,26 @@ def test_the_arrival_pull_needs_a_clear_straight_walk_to_the_goal():
     c.goal = human + 0.5 * ahead
     c.stop_target = pose + np.array([0.5, 0.0, 0.0])  # still repositioning
     assert not c._arrival_line_clear(pose, human)
+
+
+def test_a_plan_into_the_door_across_the_corridor_is_cut():
+    """random_office:1000002 leaves a room into a 1.3 m corridor with a door straight across:
+    a plan parking the robot in that door, a rope length from the person and clear of the map,
+    is cut at once (the person would then stand between the robot and the way on), unless the
+    goal is near. Sight poses keep to the route too."""
+    from types import SimpleNamespace
+
+    c = _reset_on("random_office:1000002")
+    g, N = c.hp.geometry, c.hp.N
+    human, xd, yaw = np.array([8.9, 6.1]), np.array([8.9, 4.85]), -np.pi / 2
+    assert c.grid.clearance(human) >= g.r_h + g.d_s
+    assert c.grid.clearance(body_circles(xd, yaw, g)).min() >= g.r_d + g.d_s
+    assert c.path.distance_to(xd[None])[0] > c.params.route_width
+    plan = SimpleNamespace(q=np.ones(N + 1, dtype=int), xh=np.tile(human, (N + 1, 1)),
+                           xd=np.tile(xd, (N + 1, 1)), theta=np.full(N + 1, yaw), horizon_s=N * c.hp.T)
+    c.s_h = c.path.project(human)
+    assert c._plan_clear(plan) == 0.0
+    pose = c._sight_pose(human)
+    assert pose is None or c.path.distance_to(pose[None, :2])[0] <= c.params.route_width
+    c.s_h = c.path.length - 1.0
+    assert c._plan_clear(plan) == plan.horizon_s
