@@ -345,6 +345,33 @@ class MPCController:
             return False
         return bool(np.linalg.norm(walk - self.goal, axis=1).min() < 0.8 * self.goal_tolerance)
 
+    def _arrival_pose(self, human: np.ndarray) -> np.ndarray | None:
+        """Robot pose (x, y, yaw) for the arrival pull of a person within arrival_radius of the
+        goal: the fixed point on their line towards the goal, arrival_rope (and 5 cm) beyond
+        the point half the goal tolerance short of it, the rope clear, the robot at the yaw
+        that keeps its circles clearest (sideways along the wall by a goal near one: the
+        sight poses, facing along the rope, all reached into it); None if the person is
+        farther or no pose keeps r_d + d_s / 2."""
+        p, g = self.params, self.hp.geometry
+        to_goal = self.goal - human
+        dist = float(np.linalg.norm(to_goal))
+        if dist > p.arrival_radius or dist < 1e-6:
+            return None
+        e = to_goal / dist
+        rope = max(dist - 0.5 * self.goal_tolerance, 0.0) + p.arrival_rope + 0.05
+        xf = human + rope * e
+        line = human + np.linspace(0.0, 1.0, int(rope / 0.05) + 2)[:, None] * (xf - human)
+        if self.grid.clearance(line).min() < g.rope_clearance:
+            return None
+        phi = math.atan2(e[1], e[0])
+        best, best_clear = None, g.r_d + 0.5 * g.d_s
+        for yaw in phi + np.linspace(-math.pi, math.pi, 16, endpoint=False):
+            xd = xf + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])
+            clear = float(self.grid.clearance(body_circles(xd, yaw, g)).min())
+            if clear >= best_clear:
+                best, best_clear = np.array([xd[0], xd[1], float(wrap_angle(yaw))]), clear
+        return best
+
     def _heading_into_wall(self, human: np.ndarray, pose: np.ndarray, obs: dict[str, np.ndarray]) -> bool:
         """The shield's test: the estimated track over shield_horizon enters the margin and the
         person is getting closer to the wall."""
@@ -362,6 +389,8 @@ class MPCController:
         plans failed is often a pose no plan starts from, and a pull across a door jamb walks
         the person into it."""
         p = self.params
+        if self.stop_target is None:
+            self.stop_target = self._arrival_pose(human)
         if self.stop_target is None:
             self.stop_target = self._sight_pose(human)
         if self.stop_target is None:

@@ -281,3 +281,26 @@ def test_a_plan_into_the_door_across_the_corridor_is_cut():
     assert pose is None or c.path.distance_to(pose[None, :2])[0] <= c.params.route_width
     c.s_h = c.path.length - 1.0
     assert c._plan_clear(plan) == plan.horizon_s
+
+
+def test_the_arrival_pose_by_a_wall_stands_the_robot_sideways():
+    """random_office:3012 ends at a goal 0.4 m from a wall; its person stood 0.54 m short of
+    it with the robot against the wall beyond until the time limit. The arrival pose puts the
+    fixed point on their line towards the goal, the robot clear of the wall (not facing along
+    the rope, which reaches into it), and from there the arrival pull may start."""
+    c = _reset_on("random_office:3012")
+    g = c.hp.geometry
+    human = np.array([12.41, 9.16])
+    pose = c._arrival_pose(human)
+    assert pose is not None
+    assert c.grid.clearance(body_circles(pose[:2], pose[2], g)).min() >= g.r_d + 0.5 * g.d_s
+    fixed = np.array(c._fixed_point(pose))
+    e = (c.goal - human) / np.linalg.norm(c.goal - human)
+    d = fixed - human
+    assert abs(e[0] * d[1] - e[1] * d[0]) < 1e-9 and float(e @ d) > 0
+    along = np.arctan2(e[1], e[0])
+    facing = fixed + c.d_cf * np.array([np.cos(along), np.sin(along)])
+    assert c.grid.clearance(body_circles(facing, along, g)).min() < g.r_d + 0.5 * g.d_s
+    c.step, c.stop_t, c.stop_target = 0, 0.0, pose.copy()
+    assert c._arrival_line_clear(pose, human)
+    assert c._arrival_pose(human + 2.0 * (human - c.goal)) is None  # beyond arrival_radius
