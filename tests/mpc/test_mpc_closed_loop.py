@@ -202,6 +202,7 @@ def test_a_plan_whose_rope_crosses_a_wall_is_cut_where_it_does():
     from types import SimpleNamespace
 
     c = _reset_on("doorway")
+    c.params = dataclasses.replace(c.params, route_width=np.inf)  # wherever the wall point is; the route has its own test
     g, N, grid = c.hp.geometry, c.hp.N, c.grid
     found = None
     for w in c.points[::7]:
