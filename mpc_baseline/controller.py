@@ -162,7 +162,6 @@ class MPCController:
         self.stop_t = 0.0  # s, when the current safe stop began
         self.stop_target: np.ndarray | None = None  # its reposition pose (x, y, yaw) ...
         self.stop_route: np.ndarray | None = None  # ... and the route there round the person
-        self.stop_kind = 0  # 0: the sight pose, 1: the path a rope length ahead (alternate when stuck)
         self.F_cmd = 0.0
         self.last_replan_t = -np.inf
         self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction", "human", "q")}
@@ -182,7 +181,7 @@ class MPCController:
         self.stats = {
             "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
             "plans_rejected": 0, "planned_restarts": 0, "safe_stops": 0, "safe_stop_steps": 0,
-            "path_replans": 0, "path_replan_failures": 0, "shield_stops": 0, "routed_stops": 0, "stop_retargets": 0, "arrival_steps": 0,
+            "path_replans": 0, "path_replan_failures": 0, "shield_stops": 0, "routed_stops": 0, "arrival_steps": 0,
             "identification_end_t": 0.0, "identified_alpha": float("nan"), "identified_beta": float("nan"),
             "identification_failed": False, "identification_lag": float("nan"),
         }
@@ -388,13 +387,20 @@ class MPCController:
         to the straight-pull pose of `_sight_pose` (else to the path a rope length ahead of the
         person), from where planning can start again: at a bend, where the robot stood when the
         plans failed is often a pose no plan starts from, and a pull across a door jamb walks
-        the person into it. Near the goal `_arrival_pose` comes first; a stop that follows one
-        whose pose no plan started from takes the other kind (sight pose / path ahead)."""
+        the person into it."""
+        p = self.params
         if self.stop_target is None:
             self.stop_target = self._arrival_pose(human)
         if self.stop_target is None:
-            self.stop_target = self._sight_pose(human) if self.stop_kind == 0 else self._path_ahead_pose()
-        target = self._path_ahead_pose() if self.stop_target is None else self.stop_target
+            self.stop_target = self._sight_pose(human)
+        if self.stop_target is None:
+            lead = 0.5 * (self.hp.l_min + self.hp.l_max)
+            anchor = self.path.point_beyond(self.s_h + lead)
+            tangent = self.path.point_beyond(self.s_h + lead + 0.3) - anchor
+            yaw = math.atan2(tangent[1], tangent[0])
+            target = np.array([*(anchor + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])), yaw])
+        else:
+            target = self.stop_target
         ref = self._reposition_reference(pose, human, target)
         try:
             rp = self.robot.solve(pose, ref, self._robot_obstacles(pose, human), walking=False, u_prev=self.v_cmd)
@@ -406,14 +412,6 @@ class MPCController:
             self.robot.reset()
             return np.zeros(3)
         return rp.u[0]
-
-    def _path_ahead_pose(self) -> np.ndarray:
-        """Robot pose (x, y, yaw) a mean rope length ahead of the person along the path, facing along it."""
-        lead = 0.5 * (self.hp.l_min + self.hp.l_max)
-        anchor = self.path.point_beyond(self.s_h + lead)
-        tangent = self.path.point_beyond(self.s_h + lead + 0.3) - anchor
-        yaw = math.atan2(tangent[1], tangent[0])
-        return np.array([*(anchor + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])), yaw])
 
     def _reposition_reference(self, pose: np.ndarray, human: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Stage 2's reference (M+1, 3) towards the reposition pose at the reposition speeds: a
@@ -590,10 +588,6 @@ class MPCController:
             self._count("planner_failures")
             self.planner_fail_run += 1
             if self.planner_fail_run >= self.params.max_planner_failures:
-                if self.stopping and self._repositioned(t, pose):
-                    # no plan starts from this pose either: a new stop, towards the other kind of pose
-                    self.stopping, self.stop_kind = False, 1 - self.stop_kind
-                    self.stats["stop_retargets"] += 1
                 self._enter_stop(t)
                 self.planner.reset()
             return

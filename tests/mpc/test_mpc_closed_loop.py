@@ -305,26 +305,3 @@ def test_the_arrival_pose_by_a_wall_stands_the_robot_sideways():
     c.step, c.stop_t, c.stop_target = 0, 0.0, pose.copy()
     assert c._arrival_line_clear(pose, human)
     assert c._arrival_pose(human + 2.0 * (human - c.goal)) is None  # beyond arrival_radius
-
-
-def test_a_stop_whose_pose_no_plan_starts_from_takes_the_other_pose(monkeypatch):
-    """random_office:1000008 stood at a door for 130 s: from the sight pose every plan failed,
-    and the stop never ended. Once the robot is there (or its time is up) and the plans still
-    fail, a new stop takes the path-ahead pose instead (and back, if that fails too)."""
-    c = _reset_on("corridor")
-    c.s_h = 2.0
-    human = c.path.point_at(c.s_h)
-    pose = np.array([*(human + [1.5, 0.0]), 0.0])
-
-    def fail(*args, **kwargs):
-        raise RuntimeError("no plan")
-
-    monkeypatch.setattr(c.planner, "plan", fail)
-    c._enter_stop(0.0)
-    c.stop_target = pose.copy()
-    t = c.params.reposition_timeout + 1.0
-    for _ in range(c.params.max_planner_failures):
-        c._plan(t, pose, human, 4.0, 0)
-    assert c.stopping and c.stats["stop_retargets"] == 1 and c.stop_kind == 1 and c.stop_target is None
-    c._reposition(pose, human)
-    assert np.allclose(c.stop_target, c._path_ahead_pose())
