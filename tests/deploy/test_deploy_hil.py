@@ -48,7 +48,8 @@ def test_hil_corridor_reaches_the_goal_and_exits_0(tmp_path):
     proc = deploy("--controller", "baseline", "--robot", "sim", "--fcd", "emulator", "--scenario", "corridor",
                   "--time-scale", "2", "--log", str(log))
     out, err = proc.communicate(timeout=HANG_S)
-    assert proc.returncode == 0, err
+    # real time at twice the speed: a machine too loaded to keep the 20 Hz loop fails here
+    assert proc.returncode == 0, f"{out[-2000:]}\n{err[-2000:]}"
     header, ticks, summary = check_complete(read_log(log))
     print(f"HIL corridor: {summary['t']:.2f} s sim, jitter {summary['jitter']}")
     assert header["config"]["fcd"] == "emulator" and header["reference_path"]
