@@ -168,11 +168,8 @@ class ReferencePath:
         p = np.asarray(xy, dtype=float).reshape(-1, 2)
         if len(self.points) == 1:
             return np.linalg.norm(p - self.points[0, :2], axis=1)
-        a, b = self.points[:-1, :2], self.points[1:, :2]
-        ab = b - a
-        den = np.maximum((ab * ab).sum(axis=1), 1e-18)
-        t = np.clip(((p[:, None] - a) * ab).sum(axis=2) / den, 0.0, 1.0)
-        return np.sqrt(((a + t[..., None] * ab - p[:, None]) ** 2).sum(axis=2).min(axis=1))
+        _, d2 = _segment_projections(p, self.points[:-1, :2], self.points[1:, :2])
+        return np.sqrt(d2.min(axis=1))
 
     def project(self, xy: np.ndarray, hint_s: float | None = None, window: float = 2.0) -> float:
         """Arc length of the path point nearest to xy.
@@ -190,12 +187,18 @@ class ReferencePath:
             keep = (s1 >= hint_s - window) & (s0 <= hint_s + window)
             if keep.any():
                 a, b, s0, s1 = a[keep], b[keep], s0[keep], s1[keep]
-        ab = b - a
-        den = np.maximum((ab * ab).sum(axis=1), 1e-18)
-        t = np.clip(((p - a) * ab).sum(axis=1) / den, 0.0, 1.0)
-        d2 = ((a + t[:, None] * ab - p) ** 2).sum(axis=1)
-        i = int(np.argmin(d2))
-        return float(s0[i] + t[i] * (s1[i] - s0[i]))
+        t, d2 = _segment_projections(p[None], a, b)
+        i = int(np.argmin(d2[0]))
+        return float(s0[i] + t[0, i] * (s1[i] - s0[i]))
+
+
+def _segment_projections(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For points p (n, 2) and segments a-b (m, 2 each): the clamped fraction t (n, m) of each
+    point's nearest point along each segment and the squared distance (n, m) to it."""
+    ab = b - a
+    den = np.maximum((ab * ab).sum(axis=1), 1e-18)
+    t = np.clip(((p[:, None] - a) * ab).sum(axis=2) / den, 0.0, 1.0)
+    return t, ((a + t[..., None] * ab - p[:, None]) ** 2).sum(axis=2)
 
 
 class _Lattice:

@@ -360,8 +360,7 @@ class MPCController:
         e = to_goal / dist
         rope = max(dist - 0.5 * self.goal_tolerance, 0.0) + p.arrival_rope + 0.05
         xf = human + rope * e
-        line = human + np.linspace(0.0, 1.0, int(rope / 0.05) + 2)[:, None] * (xf - human)
-        if self.grid.clearance(line).min() < g.rope_clearance:
+        if self._line_clearance(human, xf, rope) < g.rope_clearance:
             return None
         phi = math.atan2(e[1], e[0])
         best, best_clear = None, g.r_d + 0.5 * g.d_s
@@ -476,10 +475,13 @@ class MPCController:
             dist = float(np.linalg.norm(aim - human))
             if dist < 0.2:
                 continue
-            sweep = human + np.linspace(0.0, 1.0, int(dist / 0.05) + 2)[:, None] * (aim - human)
-            if self.grid.clearance(sweep).min() >= need:
+            if self._line_clearance(human, aim, dist) >= need:
                 return aim, float(s)
         return None
+
+    def _line_clearance(self, a: np.ndarray, b: np.ndarray, length: float) -> float:
+        """Least map clearance along the segment a-b (``length`` long), sampled about every 5 cm."""
+        return float(self.grid.clearance(a + np.linspace(0.0, 1.0, int(length / 0.05) + 2)[:, None] * (b - a)).min())
 
     def _lean(self, phi: float, s: float) -> float:
         """Robot yaw offset from the rope angle phi towards the path's heading beyond arc s."""
@@ -504,8 +506,7 @@ class MPCController:
         best, best_clear = None, need_d
         for l in (0.5 * (hp.l_min + hp.l_max), hp.l_min, hp.l_max):
             xf = human + l * e
-            rope = human + np.linspace(0.0, 1.0, int(l / 0.05) + 2)[:, None] * (xf - human)
-            if self.grid.clearance(rope).min() < g.rope_clearance:
+            if self._line_clearance(human, xf, l) < g.rope_clearance:
                 continue
             for yaw in (phi + lean, phi, phi + 0.5 * lean, phi + math.pi / 6, phi - math.pi / 6,
                         phi + math.pi / 3, phi - math.pi / 3):
