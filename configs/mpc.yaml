@@ -26,6 +26,7 @@ human:                    # stage 1: human motion planner
   Q_F: [0.05, 0.05]
   w_dtheta: 2.0
   w_l: 0.002
+  w_reach: 3000.0         # per (m or rad per step)^2 of a planned robot step beyond the robot section's limits x D_walking
   n_obstacles: 16
   obstacle_spacing: 0.06
   softmin_sharpness: 100.0  # 1/m
@@ -42,7 +43,7 @@ robot:                    # stage 2: robot tracking MPC
   Q_d: [20.0, 20.0, 2.0]
   R_d: [0.5, 0.5, 0.1]
   D_walking: [0.85, 0.85, 0.9]
-  vx_min: -0.5
+  vx_min: -0.5            # these four velocity limits bound stage 1's planned robot steps too
   vx_max: 0.8
   vy_max: 0.3
   omega_max: 1.0

@@ -38,6 +38,11 @@ therefore one schedule of the family. At most max_schedule_tries NLPs per call (
 incumbent and walk-asap, or one of them and the next stop schedule in turn; this bounds the
 5 Hz call's time, the previous plan is followed meanwhile).
 
+Robot reach (beyond the paper): a planned robot step beyond stage 2's velocity limits in the
+robot's frame (``robot_limits``) costs ``w_reach`` per squared excess, so the planned rope
+direction is one the robot can give; a rope length outside [l_min, l_max] now is approached
+at half the robot's top speed.
+
 Obstacles: a fixed number of map points per body (parameters; padded far away; each
 body's nearest to its predicted motion), kept d_s + r_h + r_obs from the human, d_s + r_d + r_obs from both robot circles
 and rope_clearance + r_obs from the rope segment x^f-x^h (exact point-segment
@@ -157,6 +162,9 @@ class HumanMotionPlanner:
         def e(a: ca.SX) -> ca.SX:
             return ca.vertcat(ca.cos(a), ca.sin(a))
 
+        # robot centres k = 0..N, whose steps should stay within stage 2's reach (robot_limits)
+        XD = [XH[:, k] + ell[k] * e(phi[k]) + g.d_cf * e(th[k]) for k in range(N + 1)]
+        vx_min, vx_max, vy_max, omega_max = (v * p.T for v in p.robot_limits)
         cost = 0
         blocks = []
         for k in range(N):
@@ -183,6 +191,17 @@ class HumanMotionPlanner:
             # keeps IPOPT's gradient-based objective scaling from drowning the other costs
             sigma = p.slack_max * S[:, k]
             blocks.append(ca.vertcat(dyn, dF, dphi, phith, ca.vertcat(*rows) + sigma))
+            # the robot's step in its own frame (mid-step yaw) and its turn: beyond the limits a
+            # quadratic penalty, not a bound (hard rows left IPOPT no feasible point in safe
+            # stops' restarts), on a smooth max(0, x) (1 cm wide): max() itself doubled the
+            # iterations, the planner's median 24 -> 41 ms
+            th_mid = 0.5 * (th[k] + th[k + 1])
+            move = XD[k + 1] - XD[k]
+            fwd = ca.cos(th_mid) * move[0] + ca.sin(th_mid) * move[1]
+            lat = -ca.sin(th_mid) * move[0] + ca.cos(th_mid) * move[1]
+            turn = th[k + 1] - th[k]
+            over = ca.vertcat(fwd - vx_max, vx_min - fwd, lat - vy_max, -vy_max - lat, turn - omega_max, -omega_max - turn)
+            cost += p.w_reach * ca.sumsqr(0.5 * (over + ca.sqrt(over**2 + 1e-4)))
             cost += p.w_slack * ca.sum1(sigma) + p.w_slack * 10 * ca.sumsqr(sigma)
 
             ex = XH[:, k] - P["ref"][:, k]
@@ -201,8 +220,13 @@ class HumanMotionPlanner:
         nlp = {"x": ca.vec(W), "f": cost, "g": gexpr, "p": par}
         self._g = ca.Function("g", [ca.vec(W), par], [gexpr])
         self._solver = ipopt_solver("human_planner", nlp, p.ipopt)
+        # a schedule without the previous plan's multipliers solves from a cold interior
+        # point: IPOPT's warm-start init with zero multipliers took 34-133 iterations where
+        # a cold start takes 11 (tests' corridor start)
+        cold = dataclasses.replace(p.ipopt, warm_start=False)
+        self._cold_solver = ipopt_solver("human_planner_cold", nlp, cold) if p.ipopt.warm_start else self._solver
         # the second schedule of a call: fewer iterations, so that one call stays bounded
-        probe = dataclasses.replace(p.ipopt, max_iter=min(p.probe_max_iter, p.ipopt.max_iter))
+        probe = dataclasses.replace(cold, max_iter=min(p.probe_max_iter, p.ipopt.max_iter))
         self._probe_solver = ipopt_solver("human_planner_probe", nlp, probe)
         self._prev: dict[str, np.ndarray] | None = None
         self._stop_next = 0  # the stop schedule the next call tries first
@@ -443,6 +467,14 @@ class HumanMotionPlanner:
         req = np.stack([np.minimum(self._r_h, d_h), np.minimum(self._r_d, d_d), np.minimum(self._r_rope, d_r)])
         return obs, np.where(mask, np.maximum(req, 0.0), 0.0), mask
 
+    def _rope_bounds(self, l0: float) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on l_1..l_N: [l_min, l_max], from a rope length outside them reached at half
+        the robot's top speed (the person walked on into a short rope during a stop; the
+        robot cannot open it to l_min in one step)."""
+        p = self.params
+        reach = 0.5 * p.robot_limits[1] * p.T * np.arange(1, p.N + 1)
+        return np.minimum(p.l_min, l0 + reach), np.maximum(p.l_max, l0 - reach)
+
     def _solve(self, bnd: _Bounds, base: dict, guess: np.ndarray, warm: dict | None, probe: bool = False) -> dict:
         p = self.params
         N = p.N
@@ -463,9 +495,10 @@ class HumanMotionPlanner:
         x0 = x0.ravel()
 
         inf = np.inf
-        lbx = np.column_stack([bnd.lbF, np.full(N, -inf), np.full(N, p.l_min), np.full(N, -inf), np.full((N, 2), -inf),
+        l_lo, l_hi = self._rope_bounds(float(base["s0"][2]))
+        lbx = np.column_stack([bnd.lbF, np.full(N, -inf), l_lo, np.full(N, -inf), np.full((N, 2), -inf),
                                np.zeros((N, _NOBS))]).ravel()
-        ubx = np.column_stack([bnd.ubF, np.full(N, inf), np.full(N, p.l_max), np.full(N, inf), np.full((N, 2), inf),
+        ubx = np.column_stack([bnd.ubF, np.full(N, inf), l_hi, np.full(N, inf), np.full((N, 2), inf),
                                np.ones((N, _NOBS))]).ravel()
         ng = self._ng_step
         lbg = np.zeros((N, ng))
@@ -478,7 +511,7 @@ class HumanMotionPlanner:
         if warm is not None:
             args["lam_x0"] = _shift_rows(warm["lam_x"].reshape(N, _NV))
             args["lam_g0"] = _shift_rows(warm["lam_g"].reshape(N, ng))
-        solver = self._probe_solver if probe else self._solver
+        solver = self._probe_solver if probe else self._solver if warm is not None else self._cold_solver
         sol = solver(**args)
         stats = solver.stats()
         wsol = np.asarray(sol["x"]).reshape(N, _NV)

@@ -82,6 +82,13 @@ class HumanPlannerParams:
     # before IPOPT gave up; a stop schedule at a hairpin needs 25-40)
     max_schedule_tries: int = 2
     probe_max_iter: int = 40
+    # (vx_min, vx_max, vy_max, omega_max) the planned robot steps should keep, w_reach per
+    # squared excess: stage 2's times its walking discount D (`stage_1_robot_limits`;
+    # load_mpc_config sets them), so the rope direction planned is one stage 2 can give
+    # (without, plans swung the robot 0.6 m and 1.3 rad in 0.2 s at doors; the person,
+    # pulled where the robot really was, hit the jamb)
+    robot_limits: tuple[float, float, float, float] = (-0.425, 0.68, 0.255, 0.9)
+    w_reach: float = 3000.0  # per (m or rad per step)^2 beyond robot_limits: 0.1 m/s over for a step costs 1.2
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
     ipopt: IpoptOptions = field(default_factory=IpoptOptions)
 
@@ -212,6 +219,13 @@ def _number(value: Any, name: str) -> float:
     return float(value)
 
 
+def stage_1_robot_limits(robot: RobotMPCParams) -> tuple[float, float, float, float]:
+    """(vx_min, vx_max, vy_max, omega_max) for stage 1's reach penalty: stage 2's limits
+    times its walking discount D, the speeds the robot reaches while pulling."""
+    dx, dy, dw = robot.D_walking
+    return robot.vx_min * dx, robot.vx_max * dx, robot.vy_max * dy, robot.omega_max * dw
+
+
 def load_mpc_config(path: str | Path) -> MPCConfig:
     """Read an MPC YAML config (SI units, angles in radians)."""
     with open(path, encoding="utf-8") as fh:
@@ -219,9 +233,11 @@ def load_mpc_config(path: str | Path) -> MPCConfig:
     for stage in ("human", "robot"):
         if isinstance(data.get(stage), dict) and "geometry" in data[stage]:
             raise ValueError(f"mpc.{stage}.geometry: set the shared top-level `geometry` instead")
+    if isinstance(data.get("human"), dict) and "robot_limits" in data["human"]:
+        raise ValueError("mpc.human.robot_limits: set the robot section's vx_min, vx_max, vy_max, omega_max instead")
     cfg = _build(MPCConfig, data, "mpc")
     return dataclasses.replace(
         cfg,
-        human=dataclasses.replace(cfg.human, geometry=cfg.geometry),
+        human=dataclasses.replace(cfg.human, geometry=cfg.geometry, robot_limits=stage_1_robot_limits(cfg.robot)),
         robot=dataclasses.replace(cfg.robot, geometry=cfg.geometry),
     )

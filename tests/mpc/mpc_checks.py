@@ -20,6 +20,18 @@ def wall(a, b, res: float = 0.05) -> np.ndarray:
     return a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
 
 
+def robot_step_excess(plan: HumanPlan, p: HumanPlannerParams) -> float:
+    """Largest excess (m or rad per step) of a planned robot step over p.robot_limits, in the
+    robot's frame at the mid-step yaw."""
+    vx_min, vx_max, vy_max, omega_max = (v * p.T for v in p.robot_limits)
+    mid = 0.5 * (plan.theta[1:] + plan.theta[:-1])
+    move = np.diff(plan.xd, axis=0)
+    fwd = np.cos(mid) * move[:, 0] + np.sin(mid) * move[:, 1]
+    lat = -np.sin(mid) * move[:, 0] + np.cos(mid) * move[:, 1]
+    over = [fwd - vx_max, vx_min - fwd, np.abs(lat) - vy_max, np.abs(np.diff(plan.theta)) - omega_max]
+    return float(max(0.0, np.max(over)))
+
+
 def check_plan(
     plan: HumanPlan, p: HumanPlannerParams, alpha: float, beta: float, all_points: np.ndarray | None = None
 ) -> None:
@@ -31,7 +43,10 @@ def check_plan(
     np.testing.assert_allclose(plan.F, Fm[:, None] * eF, atol=1e-9)
     eth = np.stack([np.cos(plan.theta), np.sin(plan.theta)], 1)
     assert np.all(Fm[1:] >= p.F_min - TOL) and np.all(Fm[1:] <= p.F_max + TOL)
-    assert np.all(plan.l[1:] >= p.l_min - TOL) and np.all(plan.l[1:] <= p.l_max + TOL)
+    # rope length in [l_min, l_max], or nearing them from a start outside at half the robot's top speed
+    reach = 0.5 * p.robot_limits[1] * p.T * np.arange(1, N + 1)
+    assert np.all(plan.l[1:] >= np.minimum(p.l_min, plan.l[0] + reach) - TOL)
+    assert np.all(plan.l[1:] <= np.maximum(p.l_max, plan.l[0] - reach) + TOL)
     assert np.all(np.sum(eF[1:] * eF[:-1], axis=1) >= np.cos(p.phi_F) - TOL)
     assert np.all(np.sum(eF[1:] * eth[1:], axis=1) >= np.cos(p.phi_theta) - TOL)
     # the hybrid model: exact transition rule and walking step

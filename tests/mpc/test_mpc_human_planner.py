@@ -1,7 +1,9 @@
 import numpy as np
 import pytest
 
-from mpc_checks import SUBJECTS, check_plan, wall
+import dataclasses
+
+from mpc_checks import SUBJECTS, check_plan, robot_step_excess, wall
 from mpc_baseline.human_planner import HumanMotionPlanner, next_state
 from mpc_baseline.params import HumanPlannerParams
 
@@ -76,6 +78,34 @@ def test_robot_in_dead_end_is_infeasible(planner):
     plan = planner.plan(np.zeros(2), xd, 0.0, 25.0, 1, ref, box, alpha, beta)
     assert not plan.success
     assert plan.xh.shape == (P.N + 1, 2) and plan.q.shape == (P.N + 1,)
+
+
+def test_a_sharp_turn_is_planned_at_the_robots_pace():
+    """The reference turns left at once: the paper's NLP swings the robot round at ~1.8 m/s
+    (stage 2 gives 0.68 while pulling); the reach penalty keeps its steps within the limits."""
+    alpha, beta = SUBJECTS["H2"]
+    ref = np.column_stack([np.r_[np.full(4, 0.3), np.full(12, 0.45)], np.r_[np.zeros(4), 0.15 * np.arange(1, 13)]])
+    excess = {}
+    for w in (0.0, P.w_reach):
+        plan = HumanMotionPlanner(dataclasses.replace(P, w_reach=w)).plan(
+            np.zeros(2), np.array([1.45, 0.0]), 0.0, 20.0, 1, ref, np.zeros((0, 2)), alpha, beta)
+        assert plan.success, plan.status
+        excess[w] = robot_step_excess(plan, P)
+    assert excess[0.0] > 0.2  # m per 0.2 s step: 1 m/s over
+    assert excess[P.w_reach] < 0.03
+
+
+def test_a_short_rope_opens_as_fast_as_the_robot_can_walk(planner):
+    """The person walked on into the stopped robot (rope 0.6 m < l_min): the plan lengthens
+    the rope step by step, within the robot's reach, instead of failing on l_1 >= l_min."""
+    alpha, beta = SUBJECTS["H1"]
+    xh, xd = np.zeros(2), np.array([0.95, 0.0])  # l0 = 0.6
+    ref = np.column_stack([np.linspace(0.1, 2.5, P.N + 1), np.zeros(P.N + 1)])
+    planner.reset()
+    plan = planner.plan(xh, xd, 0.0, 2.0, 0, ref, corridor(), alpha, beta)
+    assert plan.success, plan.status
+    check_plan(plan, P, alpha, beta, all_points=corridor())
+    assert plan.l[1] < P.l_min and plan.l[-1] >= P.l_min - 1e-6
 
 
 def test_narrow_bend_stops_then_restarts(planner):
