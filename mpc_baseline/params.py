@@ -87,7 +87,7 @@ class HumanPlannerParams:
     # load_mpc_config sets them), so the rope direction planned is one stage 2 can give
     # (without, plans swung the robot 0.6 m and 1.3 rad in 0.2 s at doors; the person,
     # pulled where the robot really was, hit the jamb)
-    robot_limits: tuple[float, float, float, float] = (-0.425, 0.68, 0.255, 0.9)
+    robot_limits: tuple[float, float, float, float] = field(default_factory=lambda: stage_1_robot_limits(RobotMPCParams()))
     w_reach: float = 3000.0  # per (m or rad per step)^2 beyond robot_limits: 0.1 m/s over for a step costs 1.2
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
     ipopt: IpoptOptions = field(default_factory=IpoptOptions)

@@ -1,7 +1,7 @@
+import dataclasses
+
 import numpy as np
 import pytest
-
-import dataclasses
 
 from mpc_checks import SUBJECTS, check_plan, robot_step_excess, wall
 from mpc_baseline.human_planner import HumanMotionPlanner, next_state
