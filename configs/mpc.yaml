@@ -34,6 +34,7 @@ human:                    # stage 1: human motion planner
   slack_max: 0.05         # ... at most: half of d_s
   max_schedule_tries: 2     # NLP solves per 5 Hz call at most (p99 time) ...
   probe_max_iter: 40        # ... the second capped at this many IPOPT iterations
+  capped_feasibility_tol: 1.0e-3  # a capped solve whose last iterate keeps every row to this is a plan
   ipopt: {max_iter: 100, tol: 1.0e-06, acceptable_tol: 1.0e-04, acceptable_iter: 5,
           constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps,
           compiled: true}   # NLP functions from C compiled once per machine (mpc_baseline/solver.py)

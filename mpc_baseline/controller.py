@@ -155,6 +155,7 @@ class MPCController:
         self.plan_valid_s = 0.0  # s of the plan that keeps clear of the whole map
         self.t_plan = 0.0
         self.planner_fail_run = 0
+        self.rejected: HumanPlan | None = None  # the last plan if the map check rejected it
         self.robot_fail_run = 0
         self.robot_u: np.ndarray | None = None  # last successful stage-2 inputs (M, 3)
         self.robot_u_age = 0
@@ -520,6 +521,18 @@ class MPCController:
                     best, best_clear = np.array([xd[0], xd[1], yaw]), clear
         return best
 
+    def _first_guess(self, human: np.ndarray, pose: np.ndarray, F0: float, q0: int) -> np.ndarray:
+        """Stage 1's guess without a previous plan to warm-start from: the last plan, shifted,
+        where the map check rejected it (stage 1 saw only the points near its own guess, and a
+        plan that came near other walls was rejected call after call from the same sight
+        guess: random_office 1000002 stood 140 s), else `_sight_guess` (seeding from seeded
+        rejects kept random_office 3003 on plans that left the route)."""
+        plan, self.rejected = self.rejected, None
+        if plan is None:
+            return self._sight_guess(human, pose, F0, q0)
+        w = np.column_stack([np.linalg.norm(plan.F, axis=1), np.arctan2(plan.e_F[:, 1], plan.e_F[:, 0]), plan.l, plan.theta])
+        return np.vstack([w[2:], w[-1:]])
+
     def _sight_guess(self, human: np.ndarray, pose: np.ndarray, F0: float, q0: int) -> np.ndarray:
         """Stage 1's initial guess (N, 4: F, phi, l, theta for k = 1..N) when there is no previous
         plan to shift (near a bend, holding the current state starts IPOPT in the wall): the
@@ -573,15 +586,19 @@ class MPCController:
             # which made the planned force swing replan to replan)
             F0 = self.F_cmd if self.fcd and abs(self.F_cmd - force) < self.params.force_continuity else force
             F0 = max(F0, 0.0)
+            seeded = not self.planner.warm and self.rejected is not None
             plan = self.planner.plan(human, pose[:2], pose[2], F0, q, ref,
                                      self._points_near([human, pose[:2]], self.params.plan_obstacle_radius),
                                      self.alpha, self.beta, target=ref[-1],
-                                     initial=None if self.planner.warm else self._sight_guess(human, pose, F0, q))
+                                     initial=None if self.planner.warm else self._first_guess(human, pose, F0, q))
             valid_s = self._plan_clear(plan) if plan.success else 0.0
             ok = valid_s >= self.params.min_valid_plan
             if plan.success and not ok:
                 self.stats["plans_rejected"] += 1
-                self.planner.reset()  # do not warm-start the next plan from this one
+                self.planner.reset()  # do not warm-start the next plan from this one ...
+                # ... but start it there, cold (its points then include the walls it came near);
+                # once: a seeded plan rejected again goes back to the sight guess
+                self.rejected = None if seeded else plan
             self.timing["planner"].append(plan.solve_time_s)
         except (ValueError, RuntimeError):  # e.g. the estimate puts the human on the fixed point
             plan, ok = None, False

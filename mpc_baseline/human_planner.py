@@ -518,7 +518,12 @@ class HumanMotionPlanner:
         Fm = np.concatenate([[base["s0"][0]], wsol[:, 0]])
         q_exact = self._exact_q(bnd.q[0], Fm)
         slack = p.slack_max * wsol[:, 6:].max(axis=1)
-        ok = bool(stats["success"]) and np.array_equal(q_exact, bnd.q)
+        solved = bool(stats["success"])
+        if not solved and stats["return_status"] == "Maximum_Iterations_Exceeded":
+            g = np.asarray(self._g(wsol.ravel(), par)).ravel()
+            off = np.concatenate([lbg.ravel() - g, g - ubg.ravel(), lbx - wsol.ravel(), wsol.ravel() - ubx])
+            solved = float(off.max()) <= p.capped_feasibility_tol
+        ok = solved and np.array_equal(q_exact, bnd.q)
         return {
             "success": ok,
             "status": str(stats["return_status"]),

@@ -82,6 +82,11 @@ class HumanPlannerParams:
     # before IPOPT gave up; a stop schedule at a hairpin needs 25-40)
     max_schedule_tries: int = 2
     probe_max_iter: int = 40
+    # a solve stopped at its iteration cap whose last iterate keeps every row and bound to
+    # this (m, N, rad) is a plan, if not the optimum: restarts from a safe stop reach a
+    # feasible point in the cap but not IPOPT's optimality tolerance (random_office 1000002:
+    # every call "infeasible" for 140 s, its stop schedule 0.1 mm off at the 40-iteration cap)
+    capped_feasibility_tol: float = 1e-3
     # (vx_min, vx_max, vy_max, omega_max) the planned robot steps should keep, w_reach per
     # squared excess: stage 2's times its walking discount D (`stage_1_robot_limits`;
     # load_mpc_config sets them), so the rope direction planned is one stage 2 can give

@@ -305,3 +305,45 @@ def test_the_arrival_pose_by_a_wall_stands_the_robot_sideways():
     c.step, c.stop_t, c.stop_target = 0, 0.0, pose.copy()
     assert c._arrival_line_clear(pose, human)
     assert c._arrival_pose(human + 2.0 * (human - c.goal)) is None  # beyond arrival_radius
+
+
+def test_a_rejected_plan_seeds_the_next_cold_start_once():
+    """Stage 1 sees only the map points near its own guess; a plan the full-map check rejects
+    starts the next solve (its points then include the walls it came near), but a seeded
+    plan rejected again goes back to the sight guess, so no reject feeds on itself."""
+    from types import SimpleNamespace
+
+    c = _reset_on("random_office:1000002")
+    N = c.hp.N
+    human, xd, yaw = np.array([8.9, 6.1]), np.array([8.9, 4.85]), -np.pi / 2  # off the route: rejected
+    pose = np.array([*xd, yaw])
+    c.s_h = c.path.project(human)
+    phi = np.full(N + 1, -np.pi / 2)
+    rejected = SimpleNamespace(
+        q=np.ones(N + 1, dtype=int), xh=np.tile(human, (N + 1, 1)), xd=np.tile(xd, (N + 1, 1)),
+        theta=np.full(N + 1, yaw), horizon_s=N * c.hp.T, success=True, solve_time_s=0.0,
+        F=np.linspace(8.0, 22.0, N + 1)[:, None] * np.stack([np.cos(phi), np.sin(phi)], 1),
+        e_F=np.stack([np.cos(phi), np.sin(phi)], 1), l=np.linspace(1.1, 1.3, N + 1),
+    )
+    guesses = []
+
+    class Planner:
+        warm = False
+
+        def plan(self, *args, initial=None, **kwargs):
+            guesses.append(initial)
+            return rejected
+
+        def reset(self):
+            pass
+
+    c.planner = Planner()
+    for _ in range(3):
+        c._plan(0.0, pose, human, 8.0, 1)
+    assert c.stats["plans_rejected"] == 3
+    sight = c._sight_guess(human, pose, 8.0, 1)
+    np.testing.assert_allclose(guesses[0], sight)
+    shifted = lambda a: np.r_[a[2:], a[-1:]]  # noqa: E731  (k = 1..N of the next call)
+    np.testing.assert_allclose(guesses[1][:, 0], shifted(np.linalg.norm(rejected.F, axis=1)))
+    np.testing.assert_allclose(guesses[1][:, 2], shifted(rejected.l))
+    np.testing.assert_allclose(guesses[2], sight)

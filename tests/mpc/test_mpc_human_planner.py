@@ -64,6 +64,20 @@ def test_committed_step_into_box_fails_without_raising(planner):
     assert "collides" in plan.status
 
 
+def test_a_feasible_iterate_at_the_iteration_cap_is_a_plan():
+    """Iterations are capped (deterministic runs): where the cap stops IPOPT at a point that
+    keeps every row and bound, that point is the plan, if not the optimum."""
+    alpha, beta = SUBJECTS["H2"]
+    ref = np.column_stack([0.1 + 0.3 * P.T * np.arange(P.N + 1), np.zeros(P.N + 1)])
+    start = (np.zeros(2), np.array([1.3, 0.0]), 0.0, 0.0, 0, ref, corridor(), alpha, beta)
+    capped = dataclasses.replace(P, ipopt=dataclasses.replace(P.ipopt, max_iter=5), probe_max_iter=5)
+    plan = HumanMotionPlanner(capped).plan(*start)
+    assert plan.success and plan.status == "Maximum_Iterations_Exceeded"
+    check_plan(plan, capped, alpha, beta, all_points=corridor())
+    strict = dataclasses.replace(capped, capped_feasibility_tol=0.0)
+    assert not HumanMotionPlanner(strict).plan(*start).success
+
+
 def test_robot_in_dead_end_is_infeasible(planner):
     """Human walking at the robot, which is boxed into a dead end: l >= l_min cannot hold."""
     alpha, beta = SUBJECTS["H2"]
