@@ -74,6 +74,9 @@ class ControllerParams:
     sight_room: float = 0.1  # m of clearance beyond r_d + d_s that takes the first pose in preference order
     reposition_tolerance: float = 0.12  # m (and rad / 2) from that pose before plans resume ...
     reposition_timeout: float = 4.0  # s ... or after this long repositioning (plus a route's time)
+    # m the person may move (their stop takes a reaction time and a step) before that pose is
+    # chosen anew: one chosen while they still walked leaned the robot against the way on
+    retarget_distance: float = 0.2
     # shield: a walking person whose estimated track over this horizon (reaction delay plus the
     # 0.2 s decision step) comes within shield_margin of a wall is stopped at once by a force
     # drop (the transition rule's jerk); then the safe stop repositions
@@ -163,6 +166,7 @@ class MPCController:
         self.stop_t = 0.0  # s, when the current safe stop began
         self.stop_target: np.ndarray | None = None  # its reposition pose (x, y, yaw) ...
         self.stop_route: np.ndarray | None = None  # ... and the route there round the person
+        self.stop_human = np.zeros(2)  # where the person was when that pose was chosen
         self.F_cmd = 0.0
         self.last_replan_t = -np.inf
         self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction", "human", "q")}
@@ -317,7 +321,7 @@ class MPCController:
         if self.plan is None or self.stopping:
             self._enter_stop(t)
         self.stats["safe_stop_steps"] += 1
-        u = self._reposition(pose, human)
+        u = self._reposition(t, pose, human)
         if self._arrival_line_clear(pose, human):
             self.stats["arrival_steps"] += 1
             self.F_cmd = p.arrival_force
@@ -382,14 +386,17 @@ class MPCController:
         clear = self.grid.clearance(track)
         return bool(clear.min() < self.hp.geometry.r_h + self.params.shield_margin and clear[-1] < clear[0])
 
-    def _reposition(self, pose: np.ndarray, human: np.ndarray) -> np.ndarray:
+    def _reposition(self, t: float, pose: np.ndarray, human: np.ndarray) -> np.ndarray:
         """Safe stop: the human is eased to standing while the robot moves, obstacle-aware (stage 2),
         to the straight-pull pose of `_sight_pose` (else to the path a rope length ahead of the
         person), from where planning can start again: at a bend, where the robot stood when the
         plans failed is often a pose no plan starts from, and a pull across a door jamb walks
         the person into it."""
         p = self.params
+        if self.stop_target is not None and np.linalg.norm(human - self.stop_human) > p.retarget_distance:
+            self.stop_target, self.stop_route, self.stop_t = None, None, t
         if self.stop_target is None:
+            self.stop_human = human.copy()
             self.stop_target = self._arrival_pose(human)
         if self.stop_target is None:
             self.stop_target = self._sight_pose(human)
