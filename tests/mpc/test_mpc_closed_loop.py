@@ -347,3 +347,24 @@ def test_a_rejected_plan_seeds_the_next_cold_start_once():
     np.testing.assert_allclose(guesses[1][:, 0], shifted(np.linalg.norm(rejected.F, axis=1)))
     np.testing.assert_allclose(guesses[1][:, 2], shifted(rejected.l))
     np.testing.assert_allclose(guesses[2], sight)
+
+
+def test_the_reposition_pose_follows_a_person_who_walked_on():
+    """A safe stop's pose is chosen for where the person is; they still walk a reaction time
+    and a step after the force drops, so once they are retarget_distance from there it is
+    chosen anew (random_office 3009 leaned against the way on until the time limit)."""
+    c = _reset_on("doorway")
+    c.stopping, c.stop_t = True, 0.0
+    human = c.path.point_at(2.0)
+    pose = np.array([*c.path.point_at(3.3), 0.0])
+    c.s_h = 2.0
+    c._reposition(1.0, pose, human)
+    first = c.stop_target.copy()
+    c._reposition(2.0, pose, human + np.array([0.1, 0.0]))
+    np.testing.assert_array_equal(c.stop_target, first)  # a sway is not a move
+    assert c.stop_t == 0.0
+    c.s_h = 2.8
+    moved = c.path.point_at(2.8)
+    c._reposition(3.0, pose, moved)
+    np.testing.assert_allclose(c.stop_target, c._sight_pose(moved))
+    assert not np.allclose(c.stop_target, first) and c.stop_t == 3.0
