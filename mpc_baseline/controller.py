@@ -37,7 +37,7 @@ from guide_env.planning import PlannerParams, PlanningError, plan_reference_path
 
 from .human_planner import HumanMotionPlanner, HumanPlan, next_state
 from .identification import fit_displacement, force_reference
-from .params import HumanPlannerParams, MPCConfig, RobotMPCParams, load_mpc_config
+from .params import HumanPlannerParams, MPCConfig, load_mpc_config
 from .reposition import robot_route
 from .robot_mpc import RobotMPC, body_circles, point_segment_distance
 

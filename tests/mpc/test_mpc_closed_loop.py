@@ -343,7 +343,10 @@ def test_a_rejected_plan_seeds_the_next_cold_start_once():
     assert c.stats["plans_rejected"] == 3
     sight = c._sight_guess(human, pose, 8.0, 1)
     np.testing.assert_allclose(guesses[0], sight)
-    shifted = lambda a: np.r_[a[2:], a[-1:]]  # noqa: E731  (k = 1..N of the next call)
+
+    def shifted(a):  # k = 1..N of the next call
+        return np.r_[a[2:], a[-1:]]
+
     np.testing.assert_allclose(guesses[1][:, 0], shifted(np.linalg.norm(rejected.F, axis=1)))
     np.testing.assert_allclose(guesses[1][:, 2], shifted(rejected.l))
     np.testing.assert_allclose(guesses[2], sight)
