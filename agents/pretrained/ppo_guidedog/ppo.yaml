@@ -1,6 +1,6 @@
 # Learned guide controllers (train.py). The GuideDog-v0 section has rl-baselines3-zoo's shape
 # (policy_kwargs and normalize as mappings, not strings); the other sections are the
-# imitation stages. Sized for the shipped model on a 2-core machine (~60-90 min in all).
+# imitation stages. Sized for the shipped model on a 2-core machine (~80-100 min in all).
 GuideDog-v0:
   n_envs: 2
   n_timesteps: 300000
@@ -37,7 +37,7 @@ training:
 
 demos:
   expert: mpc                     # the MPC without its reel-holding identification manoeuvre
-  episodes: 60
+  episodes: 100
   episodes_per_shard: 1
   scenarios: [corridor, l_turn, doorway, random_office]  # offices: new maps each seed (~25 MPC steps/s)
 
@@ -50,9 +50,10 @@ bc:
   min_log_std: -1.6
 
 dagger:
-  rounds: 3
-  episodes: 16
-  beta: 0.0
+  rounds: 4
+  episodes: 20
+  beta: 0.5                       # expert's action applied with this probability in round 1: keeps
+                                  # the first rounds near states the MPC's labels are consistent in
   beta_decay: 0.5
   epochs: 20
   time_limit: 60.0
