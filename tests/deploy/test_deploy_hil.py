@@ -46,9 +46,10 @@ def check_complete(lines: list[dict]) -> tuple[dict, list[dict], dict]:
 def test_hil_corridor_reaches_the_goal_and_exits_0(tmp_path):
     log = tmp_path / "hil.jsonl"
     proc = deploy("--controller", "baseline", "--robot", "sim", "--fcd", "emulator", "--scenario", "corridor",
-                  "--time-scale", "2", "--log", str(log))
+                  "--time-scale", "1", "--log", str(log))
     out, err = proc.communicate(timeout=HANG_S)
-    # real time at twice the speed: a machine too loaded to keep the 20 Hz loop fails here
+    # real time (at twice the speed, CI runs on a loaded machine missed the 0.2 s telemetry
+    # timeout); a machine too loaded to keep the 20 Hz loop still fails here
     assert proc.returncode == 0, f"{out[-2000:]}\n{err[-2000:]}"
     header, ticks, summary = check_complete(read_log(log))
     print(f"HIL corridor: {summary['t']:.2f} s sim, jitter {summary['jitter']}")
@@ -69,7 +70,7 @@ def test_hil_corridor_reaches_the_goal_and_exits_0(tmp_path):
 
 def test_sigterm_mid_run_is_a_safe_stop_with_a_complete_log(tmp_path):
     log = tmp_path / "term.jsonl"
-    proc = deploy("--robot", "sim", "--fcd", "emulator", "--time-scale", "2", "--log", str(log))
+    proc = deploy("--robot", "sim", "--fcd", "emulator", "--time-scale", "1", "--log", str(log))
     end = time.monotonic() + HANG_S
     while not (log.exists() and log.read_text().count('"type": "tick"') >= 60):
         assert proc.poll() is None, proc.stderr.read()
