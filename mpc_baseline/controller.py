@@ -528,15 +528,12 @@ class MPCController:
                     best, best_clear = np.array([xd[0], xd[1], yaw]), clear
         return best
 
-    def _first_guess(self, human: np.ndarray, pose: np.ndarray, F0: float, q0: int) -> np.ndarray:
-        """Stage 1's guess without a previous plan to warm-start from: the last plan, shifted,
-        where the map check rejected it (stage 1 saw only the points near its own guess, and a
-        plan that came near other walls was rejected call after call from the same sight
-        guess: random_office 1000002 stood 140 s), else `_sight_guess` (seeding from seeded
-        rejects kept random_office 3003 on plans that left the route)."""
-        plan, self.rejected = self.rejected, None
-        if plan is None:
-            return self._sight_guess(human, pose, F0, q0)
+    @staticmethod
+    def _shifted_guess(plan: HumanPlan) -> np.ndarray:
+        """Stage 1's guess (N, 4: F, phi, l, theta for k = 1..N) one planner step after ``plan``:
+        a plan the map check rejected starts the next cold solve (stage 1 saw only the points
+        near its own guess, and a plan that came near other walls was rejected call after call
+        from the same sight guess: random_office 1000002 stood 140 s)."""
         w = np.column_stack([np.linalg.norm(plan.F, axis=1), np.arctan2(plan.e_F[:, 1], plan.e_F[:, 0]), plan.l, plan.theta])
         return np.vstack([w[2:], w[-1:]])
 
@@ -593,19 +590,25 @@ class MPCController:
             # which made the planned force swing replan to replan)
             F0 = self.F_cmd if self.fcd and abs(self.F_cmd - force) < self.params.force_continuity else force
             F0 = max(F0, 0.0)
-            seeded = not self.planner.warm and self.rejected is not None
+            seed, self.rejected = self.rejected, None
+            if self.planner.warm:
+                initial = None
+            elif seed is None:
+                initial = self._sight_guess(human, pose, F0, q)
+            else:
+                initial = self._shifted_guess(seed)
             plan = self.planner.plan(human, pose[:2], pose[2], F0, q, ref,
                                      self._points_near([human, pose[:2]], self.params.plan_obstacle_radius),
-                                     self.alpha, self.beta, target=ref[-1],
-                                     initial=None if self.planner.warm else self._first_guess(human, pose, F0, q))
+                                     self.alpha, self.beta, target=ref[-1], initial=initial)
             valid_s = self._plan_clear(plan) if plan.success else 0.0
             ok = valid_s >= self.params.min_valid_plan
             if plan.success and not ok:
                 self.stats["plans_rejected"] += 1
                 self.planner.reset()  # do not warm-start the next plan from this one ...
                 # ... but start it there, cold (its points then include the walls it came near);
-                # once: a seeded plan rejected again goes back to the sight guess
-                self.rejected = None if seeded else plan
+                # once: a seeded plan rejected again goes back to the sight guess (seeding from
+                # seeded rejects kept random_office 3003 on plans that left the route)
+                self.rejected = plan if seed is None else None
             self.timing["planner"].append(plan.solve_time_s)
         except (ValueError, RuntimeError):  # e.g. the estimate puts the human on the fixed point
             plan, ok = None, False
