@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from guide_env.controller import ActionScale, ScenarioInfo
+from mpc_baseline.params import RobotGeometry
 
 FRACTIONS = np.array([1.0, 0.75, 0.5, 0.25, 0.0])
 
@@ -27,7 +28,7 @@ class BrakingShield:
     ``radius`` is the MPC's robot circle (``geometry.r_d``), which covers the chassis corners.
     """
 
-    def __init__(self, info: ScenarioInfo, radius: float = 0.235, margin: float = 0.05,
+    def __init__(self, info: ScenarioInfo, radius: float = RobotGeometry.r_d, margin: float = 0.05,
                  escape_gain: float = 2.0) -> None:
         r = info.config.robot
         self.grid, self.dt, self.offset = info.grid, info.dt, r.body_circle_offset

@@ -97,7 +97,7 @@ def main() -> None:
     }
     if args.sweep:
         variants = {
-            "mu_init=1e-3": {"mu_init": 1e-3},
+            "warm_mu_init=1e-2": {"warm_mu_init": 1e-2},
             "no_warm_start_init_point": {"warm_start": False},
             "tol=1e-4": {"tol": 1e-4},
             "limited-memory": {"hessian_approximation": "limited-memory"},

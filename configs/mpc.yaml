@@ -36,7 +36,7 @@ human:                    # stage 1: human motion planner
   probe_max_iter: 40        # ... the second capped at this many IPOPT iterations
   capped_feasibility_tol: 1.0e-3  # a capped solve whose last iterate keeps every row to this is a plan
   ipopt: {max_iter: 100, tol: 1.0e-06, acceptable_tol: 1.0e-04, acceptable_iter: 5,
-          constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps,
+          constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, warm_mu_init: 1.0e-04, hessian_approximation: exact, warm_start: true, linear_solver: mumps,
           compiled: true}   # NLP functions from C compiled once per machine (mpc_baseline/solver.py)
 robot:                    # stage 2: robot tracking MPC
   M: 10
@@ -53,7 +53,7 @@ robot:                    # stage 2: robot tracking MPC
   obstacle_spacing: 0.0
   softmin_sharpness: 100.0
   ipopt: {max_iter: 50, tol: 1.0e-06, acceptable_tol: 1.0e-04, acceptable_iter: 5,
-          constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, hessian_approximation: exact, warm_start: true, linear_solver: mumps,
+          constr_viol_tol: 1.0e-06, acceptable_constr_viol_tol: 1.0e-05, mu_init: 0.01, warm_mu_init: 1.0e-04, hessian_approximation: exact, warm_start: true, linear_solver: mumps,
           compiled: true}   # NLP functions from C compiled once per machine (mpc_baseline/solver.py)
 identification:           # manoeuvre + fit of v = alpha F + beta
   enabled: true           # false: skip it and plan with alpha, beta below

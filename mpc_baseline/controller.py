@@ -437,6 +437,12 @@ class MPCController:
             if self.stop_route is not None:
                 self.stats["routed_stops"] += 1
         if self.stop_route is None:
+            if point_segment_distance(human[None], pose[:2], target[:2])[0] < keep:
+                # no way round the person: a line through them had stage 2 slide round its ring
+                # towards them, its relaxed rows an inch nearer each solve (random_office 3008
+                # backed into a person standing in the door it had to pass); hold until the
+                # stop times out and plans start from here
+                return np.tile(pose, (self.rp.M + 1, 1))
             d = target[:2] - pose[:2]
             dyaw = float(wrap_angle(target[2] - pose[2]))
             frac = np.minimum(1.0, k * p.reposition_speed / max(float(np.linalg.norm(d)), 1e-6))
@@ -516,8 +522,10 @@ class MPCController:
             xf = human + l * e
             if self._line_clearance(human, xf, l) < g.rope_clearance:
                 continue
-            for yaw in (phi + lean, phi, phi + 0.5 * lean, phi + math.pi / 6, phi - math.pi / 6,
-                        phi + math.pi / 3, phi - math.pi / 3):
+            for turn in (lean, 0.0, 0.5 * lean, math.pi / 6, -math.pi / 6, math.pi / 3, -math.pi / 3):
+                if turn * lean < 0:
+                    continue  # turned from the way on: random_office 1000008 stood facing back for 130 s
+                yaw = phi + turn
                 xd = xf + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])
                 if not self._on_route(xd[None])[0]:
                     continue

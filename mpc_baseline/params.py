@@ -38,7 +38,11 @@ class IpoptOptions:
     acceptable_iter: int = 5
     constr_viol_tol: float = 1e-6  # absolute (m for clearances); IPOPT's default 1e-4 is loose
     acceptable_constr_viol_tol: float = 1e-5
-    mu_init: float = 1e-2
+    mu_init: float = 1e-2  # cold starts
+    # warm starts sit next to the optimum: a barrier started at 1e-2 pulls them back to the
+    # central path first (paper_route stage 1: 20 iterations a warm solve at 1e-2, 13 at 1e-4;
+    # at 1e-5, 11, but the hairpin test's warm-started stop schedules no longer restarted)
+    warm_mu_init: float = 1e-4
     hessian_approximation: str = "exact"
     warm_start: bool = True
     linear_solver: str = "mumps"

@@ -5,8 +5,10 @@ in them (the exact Hessian of the obstacle rows). Compiled with `cc -O1`, the sa
 operations in the same order give the same numbers (bit-identical plans) in about 25 %
 less time. The shared library is cached under `$GUIDEDOG_CACHE` (default
 `~/.cache/guidedog`), keyed by the NLP itself, so a changed problem compiles anew; the
-first build of stage 1 takes about a minute. Without a working C compiler the solver
-falls back to the virtual machine with a warning: slower, same results.
+first build of stage 1 takes about a minute. Every use touches a library; a build removes
+those unused for CACHE_DAYS (each changed problem leaves a ~5 MB one behind). Without a
+working C compiler the solver falls back to the virtual machine with a warning: slower,
+same results.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -26,6 +29,7 @@ import casadi as ca
 from .params import IpoptOptions
 
 CFLAGS = ("-O1", "-fPIC", "-shared")  # -O1: -O2 compiles 1.6x longer for no measurable gain
+CACHE_DAYS = 30
 
 
 def ipopt_options(opts: IpoptOptions) -> dict:
@@ -46,6 +50,7 @@ def ipopt_options(opts: IpoptOptions) -> dict:
     if opts.warm_start:
         ipopt.update(
             {
+                "mu_init": opts.warm_mu_init,
                 "warm_start_init_point": "yes",
                 "warm_start_bound_push": 1e-6,
                 "warm_start_mult_bound_push": 1e-6,
@@ -75,6 +80,8 @@ def _compiled(nlp: dict, options: dict) -> Path | None:
     folder = cache_dir()
     library = folder / f"nlp_{key}.so"
     if library.exists():
+        with contextlib.suppress(OSError):
+            os.utime(library)
         return library
     compiler = os.environ.get("CC", "cc")
     if shutil.which(compiler) is None:
@@ -87,6 +94,7 @@ def _compiled(nlp: dict, options: dict) -> Path | None:
             fcntl.flock(lock, fcntl.LOCK_EX)  # a second process waits for the first one's build
             if not library.exists():
                 _build(nlp, options, library, compiler)
+                _prune(folder, keep=library)
     except (OSError, subprocess.CalledProcessError) as err:
         warnings.warn(f"compiling the MPC's NLP failed ({err}): it runs uncompiled (same results, slower)",
                       RuntimeWarning, stacklevel=3)
@@ -103,3 +111,12 @@ def _build(nlp: dict, options: dict, library: Path, compiler: str) -> None:
         built = Path(tmp) / library.name
         subprocess.run([compiler, *CFLAGS, str(source), "-o", str(built)], check=True, capture_output=True)
         os.replace(built, library)  # atomic: a reader sees no half-written library
+
+
+def _prune(folder: Path, keep: Path) -> None:
+    """Remove the libraries no solver has used for CACHE_DAYS (a loaded one stays mapped)."""
+    stale = time.time() - CACHE_DAYS * 86400
+    for old in folder.glob("nlp_*.so"):
+        with contextlib.suppress(OSError):
+            if old != keep and old.stat().st_mtime < stale:
+                old.unlink()

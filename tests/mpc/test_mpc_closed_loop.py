@@ -371,3 +371,18 @@ def test_the_reposition_pose_follows_a_person_who_walked_on():
     c._reposition(3.0, pose, moved)
     np.testing.assert_allclose(c.stop_target, c._sight_pose(moved))
     assert not np.allclose(c.stop_target, first) and c.stop_t == 3.0
+
+
+def test_the_robot_holds_where_no_route_passes_the_person():
+    """The person stands in the only door and the reposition pose is beyond it: the robot holds
+    instead of sliding round its ring towards them (random_office 3008)."""
+    c = _reset_on("doorway")
+    m = float(c.path.point_at(0.0)[0]) - 1.0  # the canvas margin: the person starts at m + 1
+    human = np.array([m + 5.1, m + 2.5])
+    pose, target = np.array([m + 4.2, m + 2.5, 0.0]), np.array([m + 6.2, m + 2.5, 0.0])
+    c.stop_route = None
+    ref = c._reposition_reference(pose, human, target)
+    assert c.stop_route is None  # no route round them
+    np.testing.assert_array_equal(ref, np.tile(pose, (c.rp.M + 1, 1)))
+    aside = np.array([m + 4.2, m + 1.0, 0.0])  # a line that passes them by: straight on
+    assert np.linalg.norm(c._reposition_reference(pose, human, aside)[-1, :2] - pose[:2]) > 0.1

@@ -1,4 +1,4 @@
-"""The compiled NLP functions are a pure speed-up: same plans, and a missing compiler is no error."""
+"""The compiled NLP functions are a pure speed-up: same plans, stale libraries pruned, and a missing compiler is no error."""
 
 import dataclasses
 import os
@@ -25,8 +25,13 @@ def plan_before_wall(mpc: RobotMPC):
 @pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler")
 def test_compiled_solver_gives_the_same_plan_as_the_virtual_machine(tmp_path, monkeypatch):
     monkeypatch.setenv("GUIDEDOG_CACHE", str(tmp_path))
+    stale = tmp_path / "casadi" / "nlp_unused.so"  # a library of a problem no longer built
+    stale.parent.mkdir()
+    stale.touch()
+    os.utime(stale, (0, 0))
     plain, compiled = plan_before_wall(robot_mpc(False)), plan_before_wall(robot_mpc(True))
     assert list((tmp_path / "casadi").glob("nlp_*.so")), "nothing was compiled"
+    assert not stale.exists(), "the build kept a library unused for CACHE_DAYS"
     assert plain.success and compiled.success
     np.testing.assert_array_equal(plain.u, compiled.u)
     np.testing.assert_array_equal(plain.x, compiled.x)
