@@ -386,3 +386,22 @@ def test_the_robot_holds_where_no_route_passes_the_person():
     np.testing.assert_array_equal(ref, np.tile(pose, (c.rp.M + 1, 1)))
     aside = np.array([m + 4.2, m + 1.0, 0.0])  # a line that passes them by: straight on
     assert np.linalg.norm(c._reposition_reference(pose, human, aside)[-1, :2] - pose[:2]) > 0.1
+
+
+def test_the_sight_pose_never_turns_the_robot_from_the_way_on():
+    """A person in a door mouth with the path turning beyond: the reposition pose faces the robot
+    along the way on, not back (random_office 1000008 stood 130 s at the clearest such pose)."""
+    env = gym.make("GuideDog-v0", scenario="random_office")
+    c = no_identification()
+    _, info = env.reset(seed=1000008)
+    c.reset(info["scenario"])
+    human, c.s_h = np.array([5.047, 6.909]), 3.275  # the estimate when that pose was chosen
+    g = c.hp.geometry
+    aim, s = c._sight_aim(human, c.s_h, min(g.r_h + 0.5 * g.d_s, float(c.grid.clearance(human)) - 0.01))
+    phi = float(np.arctan2(*(aim - human)[::-1]))
+    lean = c._lean(phi, s)
+    assert lean > 0.3  # the way on turns left of the pull
+    pose = c._sight_pose(human)
+    # the clearest pose there turned the robot 60 degrees right; with none turned left clear,
+    # there is no sight pose (the safe stop takes the path a rope length ahead)
+    assert pose is None or float(np.angle(np.exp(1j * (pose[2] - phi)))) * lean >= 0.0
