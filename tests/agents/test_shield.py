@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
+import pybullet as pb
 import pytest
 
 from agents.ppo import ScenarioMixEnv
-from agents.shield import BrakingShield
+from agents.shield import FRACTIONS, BrakingShield
 from guide_env.config import EnvConfig
 from guide_env.controller import ScenarioInfo
+from guide_env.robot import KinematicLaikago
 from guide_env.scenarios import load_scenario
+from mpc_baseline.params import RobotGeometry
 
 DT = 0.05
 
@@ -64,17 +68,106 @@ def test_inside_the_margin_it_backs_away_without_turning_into_the_wall(shield_fa
     assert 0.0 < safe[1] <= 0.1  # motion along the wall is kept (the wall point is a cell centre)
 
 
-def test_shielded_training_env_matches_the_flat_space():
-    env = ScenarioMixEnv(["corridor"], (0, 10), {"episode": {"time_limit": 1.0}}, shield=True)
-    obs, _ = env.reset(seed=0)
-    assert env.observation_space.contains(obs)
-    done = False
-    while not done:
-        obs, _, terminated, truncated, info = env.step(np.ones(4, np.float32))
-        assert env.observation_space.contains(obs)
-        done = terminated or truncated
-    assert info["shield_interventions"] >= 0
-    env.close()
+def _brake_clearance(shield: BrakingShield, pose: np.ndarray, v0: np.ndarray, target: np.ndarray) -> float:
+    """Least body-circle clearance of one rate-limited step towards ``target``, then braking to a stop,
+    simulated step by step (independently of the shield's vectorised rollout)."""
+    v = v0 + np.clip(target - v0, -shield.step_change, shield.step_change)
+    x, y, yaw = pose
+    least = math.inf
+    while True:
+        yaw += DT * v[2]
+        c, s = math.cos(yaw), math.sin(yaw)
+        x, y = x + DT * (c * v[0] - s * v[1]), y + DT * (s * v[0] + c * v[1])
+        centres = np.array([[x + shield.offset * c, y + shield.offset * s], [x - shield.offset * c, y - shield.offset * s]])
+        least = min(least, float(shield.grid.clearance(centres).min()))
+        if not v.any():
+            return least
+        v = np.sign(v) * np.maximum(np.abs(v) - shield.step_change, 0.0)
+
+
+def test_a_command_towards_a_wall_is_cut_to_its_largest_safe_fraction(shield_factory: Callable[[], BrakingShield]) -> None:
+    """Driving at 0.6 m/s towards the wall and asked for 0.8: the shield sends the largest fraction
+    of the command whose step-then-brake keeps the margin (the unchanged command where that is
+    the whole), the clearest fraction where none does, and counts each cut."""
+    command, v0 = np.array([0.8, 0.0, 0.0]), np.array([0.6, 0.0, 0.0])
+    seen: set[str] = set()
+    for y in np.arange(1.60, 2.005, 0.01):  # front circle from 0.7 m to 0.3 m off the wall at y = 2.5
+        shield = shield_factory()
+        pose = np.array([5.0, y, math.pi / 2])
+        sent = shield.filter(pose, v0, command)
+        matches = [f for f in FRACTIONS if np.array_equal(sent, f * command)]
+        assert len(matches) == 1, f"y={y:.2f}: {sent} is no fraction of the command"
+        fraction = matches[0]
+        clearance = {f: _brake_clearance(shield, pose, v0, f * command) for f in FRACTIONS}
+        if any(c >= shield.needed for c in clearance.values()):
+            assert clearance[fraction] >= shield.needed, f"y={y:.2f}: sent an unsafe fraction {fraction}"
+            assert all(clearance[f] < shield.needed for f in FRACTIONS if f > fraction), f"y={y:.2f}: a larger one was safe"
+            seen.add("whole" if fraction == 1.0 else "cut")
+        else:
+            assert clearance[fraction] == max(clearance.values()), f"y={y:.2f}: not the least bad"
+            seen.add("least bad")
+        assert shield.interventions == int(fraction < 1.0)
+    assert seen == {"whole", "cut", "least bad"}  # the sweep exercised every branch
+
+
+def test_the_shield_reads_the_rate_limited_command_and_keeps_the_force(shield_factory: Callable[[], BrakingShield]) -> None:
+    """``__call__`` judges from the env's command state (the history's last row): from rest 0.8 m/s is
+    safe 0.42 m short of the wall, from 0.6 m/s it is cut; the force command passes as it came."""
+    shield = shield_factory()
+    action = shield.scale.to_action(np.array([0.8, 0.0, 0.0, 37.0]))
+    pose = np.array([5.0, 1.9, math.pi / 2])  # front circle 0.42 m from the wall
+    history = np.zeros((4, 4))
+    assert np.array_equal(shield(action, {"robot_pose": pose, "action_history": history}), action)
+    history[-1] = [0.6, 0.0, 0.0, 20.0]
+    sent = shield.scale.to_command(shield(action, {"robot_pose": pose, "action_history": history}))
+    assert 0.0 <= sent[0] < 0.8 and sent[1] == sent[2] == 0.0
+    assert sent[3] == pytest.approx(37.0, rel=1e-6)  # easing the pull is the policy's call
+
+
+def test_the_shield_circles_are_the_mpc_geometry_and_cover_the_chassis(shield_factory: Callable[[], BrakingShield]) -> None:
+    """The circle radius is RobotGeometry.r_d (not the env's 0.2 m body circle, which leaves the
+    chassis corners out): every corner of the Laikago chassis' bounding box lies inside a circle."""
+    shield = shield_factory()
+    assert shield.needed == pytest.approx(RobotGeometry().r_d + 0.05)
+    assert shield.offset == RobotGeometry().circle_offset
+    client = pb.connect(pb.DIRECT)
+    try:
+        robot = KinematicLaikago(client, EnvConfig().robot)
+        robot.reset(0.0, 0.0, 0.0)
+        (x0, y0, _), (x1, y1, _) = pb.getAABB(robot.body, -1, physicsClientId=client)
+    finally:
+        pb.disconnect(client)
+    radius = shield.needed - 0.05
+    for x in (x0, x1):
+        for y in (y0, y1):
+            centre = shield.offset if x > 0 else -shield.offset
+            assert math.hypot(x - centre, y) <= radius, f"chassis corner ({x:.3f}, {y:.3f}) outside the circle"
+
+
+def _drive_in_the_corridor(shield: bool) -> tuple[int, float, bool, dict]:
+    """Full speed sideways towards the corridor's wall (0.75 m off), the reel at zero force, for 4 s:
+    the steps run, the least collision reward term, whether the episode ended early, the last info."""
+    env = ScenarioMixEnv(["corridor"], (0, 10), {"episode": {"time_limit": 4.0}}, shield=shield)
+    try:
+        obs, _ = env.reset(seed=0)
+        steps, worst, done = 0, 0.0, False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(np.array([0.0, 1.0, 0.0, -1.0], np.float32))
+            assert env.observation_space.contains(obs)
+            steps, worst, done = steps + 1, min(worst, info["reward_terms"]["collision"]), terminated or truncated
+        return steps, worst, terminated, info
+    finally:
+        env.close()
+
+
+def test_the_shielded_training_env_stops_the_robot_short_of_a_wall() -> None:
+    """Unshielded the command drives the robot into the wall (a collision ends the episode); shielded
+    it runs the time limit without touching, and the episode's info counts the shield's cuts."""
+    steps, worst, terminated, info = _drive_in_the_corridor(shield=False)
+    assert terminated and worst < 0.0 and info["shield_interventions"] == 0
+    steps, worst, terminated, info = _drive_in_the_corridor(shield=True)
+    assert not terminated and steps == round(4.0 / DT) and worst == 0.0
+    assert info["shield_interventions"] > 0
 
 
 def test_a_circle_crabbing_along_a_wall_turns_away_from_it(shield_factory):
