@@ -15,10 +15,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[dev]'
 	touch $@
 
-# Seeds 16-18: the inelastic leash fails 70 % of paper_route episodes, and comfort is compared
-# only on seeds every method finished (seeds 0-1 leave none); 16 and 18 are two such seeds.
+# Table I's three methods on paper_route seeds 16-18 (a few minutes on two cores), run afresh.
 demo: setup
-	$(PY) evaluate.py --controllers mpc,elastic,inelastic --scenario paper_route --episodes 3 --seed 16 --out results/demo
+	$(PY) evaluate.py --controllers mpc,elastic,inelastic --scenario paper_route --episodes 3 --seed 16 --out results/demo --fresh
 
 test: test-python test-firmware
 

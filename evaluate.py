@@ -6,8 +6,9 @@ Example:
         --episodes 20 --seed 0 --out results/paper_route
 
 Episodes run in worker processes; episode k of every controller uses seed ``seed + k``, so
-all controllers meet the same humans. Each finished episode is written at once (atomically),
-so an interrupted run resumes where it stopped when started again with the same --out.
+all controllers meet the same humans. Each finished episode is written at once, so an
+interrupted run resumes where it stopped when started again with the same --out; a resume
+with other settings (scenario, human model, env config, model files) is refused.
 """
 
 from __future__ import annotations
@@ -21,15 +22,16 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from agents.evaluation import (
+from agents.evaluation import run_episode, write_plots, write_summary
+from agents.results import (
     EpisodeResult,
+    check_settings,
+    drop_torn_tail,
     load_results,
-    run_episode,
+    run_settings,
     save_result,
-    summarise,
-    write_plots,
-    write_summary,
 )
+from agents.summary import summarise
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -46,11 +48,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--config", default=None, help="env config YAML (default configs/env.yaml)")
     p.add_argument("--human", choices=("population", "paper"), default="population", help="stochastic population or the deterministic paper human")
     p.add_argument("--fresh", action="store_true", help="discard finished episodes in --out instead of resuming")
+    p.add_argument("--video", type=int, default=0, metavar="K",
+                   help="write MP4s of the first K seeds of each controller to OUT/videos (replayed from their seeds)")
+    p.add_argument("--video-view", choices=("chase", "top"), default="chase", help="camera of the videos")
     args = p.parse_args(argv)
     if args.episodes < 1:
         p.error("--episodes must be >= 1")
     if args.workers < 1:
         p.error("--workers must be >= 1")
+    if args.video < 0:
+        p.error("--video must be >= 0")
     args.controller_list = [c.strip() for c in args.controllers.split(",") if c.strip()]
     if not args.controller_list:
         p.error("--controllers is empty")
@@ -61,17 +68,22 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from agents.registry import parse_name
 
+    out: Path = args.out
+    env_kwargs: dict[str, Any] = {"scenario": args.scenario, "human": {"model": args.human}}
     try:
         for name in args.controller_list:
             parse_name(name)
-    except ValueError as e:
+        wanted = {name: run_settings(name, env_kwargs, args.config) for name in args.controller_list}
+        if args.fresh and (out / "episodes.jsonl").exists():
+            (out / "episodes.jsonl").unlink()  # its series files are overwritten as episodes finish
+        if drop_torn_tail(out):
+            print(f"{out}/episodes.jsonl ended in a torn line (an interrupted write): cut; that episode runs again")
+        done = load_results(out)
+        check_settings(out, done, wanted)
+    except ValueError as e:  # MixedResultsError included
         print(f"error: {e}", file=sys.stderr)
         return 2
-    out: Path = args.out
-    if args.fresh and (out / "episodes.jsonl").exists():
-        (out / "episodes.jsonl").unlink()  # its series files are overwritten as episodes finish
-    done = load_results(out)
-    env_kwargs: dict[str, Any] = {"scenario": args.scenario, "human": {"model": args.human}}
+    done = {k: v for k, v in done.items() if k[0] in wanted}
     jobs = [
         (name, args.seed + k, env_kwargs, args.config, str(out))
         for name in args.controller_list
@@ -94,6 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     write_summary(out, summary, args)
     write_plots(out, selected, args.controller_list, args.scenario)
     print((out / "summary.md").read_text())
+    if args.video:
+        from agents.video import write_videos
+
+        seeds = [args.seed + k for k in range(min(args.video, args.episodes))]
+        write_videos(out, args.controller_list, seeds, env_kwargs, args.config, args.video_view)
     return 0
 
 

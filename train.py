@@ -252,7 +252,7 @@ def stage_ppo(run: Run) -> int:
         print(f"\ninterrupted: saved {path} at step {model.num_timesteps}; rerun with --resume to continue", file=sys.stderr)
         return 130
     steps_per_s = (model.num_timesteps - n0) / max(time.time() - t0, 1e-9)
-    print(f"ppo: {model.num_timesteps} steps, {steps_per_s:.0f} env steps/s (this session)")
+    print(f"ppo: {model.num_timesteps} steps, {steps_per_s:.0f} env steps/s (this run)")
     save_policy(final, model, vn)
     vn.close()
     from agents.curves import plot_learning_curves

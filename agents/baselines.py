@@ -66,3 +66,16 @@ class PathFollower:
         command[:3] = np.clip(command[:3], [r.vx_min, -r.vy_max, -r.yaw_rate_max], [r.vx_max, r.vy_max, r.yaw_rate_max])
         return self.scale.to_action(command)
 
+
+
+class StandStill:
+    """The zero command: the robot stands and the reel never pulls. It guides no one, so it
+    must come out "not comparable", never the most comfortable."""
+
+    name = "stand"
+
+    def reset(self, info: ScenarioInfo) -> None:
+        self.action = ActionScale.from_config(info.config).to_action(np.zeros(4))
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        return self.action.copy()

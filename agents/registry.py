@@ -9,9 +9,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from guide_env.controller import Controller
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 @dataclass(frozen=True)
@@ -19,12 +22,20 @@ class ControllerSpec:
     factory: Callable[[str | None], Controller]
     env_overrides: dict[str, Any] = field(default_factory=dict)
     help: str = ""
+    # what the controller loads by default, relative to the repository: a policy folder or a config
+    model: str | None = None
 
 
 def _baseline(_: str | None) -> Controller:
     from agents.baselines import PathFollower
 
     return PathFollower()
+
+
+def _stand(_: str | None) -> Controller:
+    from agents.baselines import StandStill
+
+    return StandStill()
 
 
 def _mpc(_: str | None) -> Controller:
@@ -45,20 +56,25 @@ def _learned(default_folder: str, kind: str, shield: bool = True) -> Callable[[s
 
 
 REGISTRY: dict[str, ControllerSpec] = {
-    "mpc": ControllerSpec(_mpc, {"traction": "fcd"}, "the paper's two-stage MPC with the FCD (identification first)"),
-    "elastic": ControllerSpec(_mpc, {"traction": "elastic"}, "the same planning, elastic rope, reel fixed"),
-    "inelastic": ControllerSpec(_mpc, {"traction": "inelastic"}, "the same planning, inelastic leash"),
+    "mpc": ControllerSpec(_mpc, {"traction": "fcd"}, "the paper's two-stage MPC with the FCD (identification first)",
+                          "configs/mpc.yaml"),
+    "elastic": ControllerSpec(_mpc, {"traction": "elastic"}, "the same planning, elastic rope, reel fixed", "configs/mpc.yaml"),
+    "inelastic": ControllerSpec(_mpc, {"traction": "inelastic"}, "the same planning, inelastic leash", "configs/mpc.yaml"),
+    "stand": ControllerSpec(_stand, {"traction": "fcd"}, "the zero command: stands still and never pulls"),
     "baseline": ControllerSpec(_baseline, {"traction": "fcd"}, "path follower at a constant 18 N (FCD on)"),
     "baseline_elastic": ControllerSpec(_baseline, {"traction": "elastic"}, "path follower, elastic rope, no FCD"),
     "baseline_inelastic": ControllerSpec(_baseline, {"traction": "inelastic"}, "path follower, inelastic leash"),
     "ppo": ControllerSpec(_learned("agents/pretrained/ppo_guidedog", "ppo"), {"traction": "fcd"},
-                          "PPO fine-tuned from BC+DAgger of the MPC (ppo:FOLDER loads another policy folder)"),
+                          "PPO fine-tuned from BC+DAgger of the MPC (ppo:FOLDER loads another policy folder)",
+                          "agents/pretrained/ppo_guidedog"),
     "ppo_unshielded": ControllerSpec(_learned("agents/pretrained/ppo_guidedog", "ppo_unshielded", shield=False),
-                                     {"traction": "fcd"}, "ppo without its shield, the ablation (ppo_unshielded:FOLDER)"),
+                                     {"traction": "fcd"}, "ppo without its shield, the ablation (ppo_unshielded:FOLDER)",
+                                     "agents/pretrained/ppo_guidedog"),
     "bc": ControllerSpec(_learned("agents/pretrained/ppo_guidedog/bc", "bc"), {"traction": "fcd"},
-                         "BC+DAgger clone of the MPC, no RL (bc:FOLDER loads another)"),
+                         "BC+DAgger clone of the MPC, no RL (bc:FOLDER loads another)", "agents/pretrained/ppo_guidedog/bc"),
     "ppo_scratch": ControllerSpec(_learned("agents/pretrained/ppo_scratch", "ppo_scratch"), {"traction": "fcd"},
-                                  "PPO from scratch, same step budget (ppo_scratch:FOLDER loads another)"),
+                                  "PPO from scratch, same step budget (ppo_scratch:FOLDER loads another)",
+                                  "agents/pretrained/ppo_scratch"),
 }
 
 
@@ -68,6 +84,24 @@ def parse_name(name: str) -> tuple[str, str | None]:
         choices = ", ".join(f"{k} ({v.help})" for k, v in REGISTRY.items())
         raise ValueError(f"unknown controller {base!r}; choose from: {choices}")
     return base, arg or None
+
+
+def make_spec(name: str) -> ControllerSpec:
+    return REGISTRY[parse_name(name)[0]]
+
+
+def model_files(name: str) -> list[Path]:
+    """The files the controller loads (its policy or its MPC config), sorted; [] for none."""
+    base, arg = parse_name(name)
+    model = REGISTRY[base].model
+    if model is None:
+        return []
+    path = Path(arg) if arg else REPO / model
+    if path.is_file():
+        return [path]
+    if not path.is_dir():
+        raise ValueError(f"controller {name!r}: no model at {path}")
+    return sorted(p for p in path.iterdir() if p.is_file() and p.suffix in (".zip", ".pkl", ".yaml"))
 
 
 def make_controller(name: str) -> tuple[Controller, dict[str, Any]]:

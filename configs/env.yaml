@@ -8,6 +8,8 @@ traction: fcd
 locomotion: kinematic
 obs_mode: dict
 privileged: false
+# env.render() (render_mode="rgb_array"): chase (oblique view of robot, rope and person) | top (the map from above)
+render_view: chase
 # Hz; physics_hz must be a whole multiple of control_hz (the env step)
 rates: {physics_hz: 240.0, control_hz: 20.0}
 # m/s, rad/s, N; accel_max = (vx, vy, yaw) rate limits the env applies to every controller
@@ -32,12 +34,14 @@ rope: {K: 200.0, L0: 0.8, damping: 5.0, inelastic_K: 3000.0, inelastic_damping: 
 # reel travel s_min..s_max m, reel_speed_max m/s, PI gains (m/s per N, per N s); command_max N
 fcd: {s_min: 0.05, s_max: 0.6, reel_speed_max: 0.5, loop_hz: 80.0, kp: 0.06, ki: 0.4,
   command_max: 50.0, command_rate_max: 150.0, hold: false}
-# paper's model: step_T s, F_th N, delta_F N/s; population ranges are [low, high], drawn per episode
+# paper's model: step_T s, F_th N, delta_F N/s; F_max N is the comfort limit (the t_over_Fmax
+# metric, the reward and the MPC's force bound read it here); population ranges are [low, high], drawn per episode
 human:
   model: population
   step_T: 0.2
   F_th: 8.0
   delta_F: 15.0
+  F_max: 40.0
   felt_force_tau: 0.1
   radius: 0.3
   height: 1.7
@@ -74,7 +78,6 @@ episode: {time_limit: 150.0, goal_tolerance: 0.5, end_on_rope_contact: false, wa
 # episode at the simulated MPC's levels: guiding like the MPC returns about +2, standing still 0,
 # a collision less than 0 (comfort costs must never make doing nothing the best policy)
 reward: {progress: 1.0, force_rate: 0.5, heading_rate: 0.5, over_fmax: 0.5, state_change: 0.02,
-  collision: 2.0, rope_contact: 0.01, success: 2.0, force_rate_scale: 30.0, heading_rate_scale: 0.5,
-  f_max: 40.0}
+  collision: 2.0, rope_contact: 0.01, success: 2.0, force_rate_scale: 30.0, heading_rate_scale: 0.5}
 # A* lattice: human step (m), heading quantum and bound (deg), safety margin d_s (m)
 planner: {step_length: 0.25, heading_increment_deg: 7.5, max_dtheta_deg: 30.0, safety_margin: 0.1}

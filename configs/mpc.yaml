@@ -12,7 +12,6 @@ human:                    # stage 1: human motion planner
   N: 15
   T: 0.2
   F_min: 2.0
-  F_max: 40.0
   F_th: 8.0
   delta_F: 15.0           # N/s
   guard_margin: 0.05      # N between planned forces and switching thresholds

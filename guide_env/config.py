@@ -71,7 +71,7 @@ class FcdConfig:
     ki: float = 0.4
     command_max: float = 50.0
     command_rate_max: float = 150.0
-    # The paper's "FCD disabled": the reel is locked, as used for identification.
+    # The paper's "FCD disabled": the reel is locked (the paper identifies the person so; the MPC here does not).
     hold: bool = False
 
 
@@ -81,6 +81,8 @@ class HumanConfig:
     step_T: float = 0.2
     F_th: float = 8.0
     delta_F: float = 15.0
+    # N; the comfort limit: the t_over_Fmax metric, the reward and the MPC's planned forces
+    F_max: float = 40.0
     felt_force_tau: float = 0.1
     radius: float = 0.3
     height: float = 1.7
@@ -137,10 +139,10 @@ class RewardConfig:
     rope_contact: float = 0.01
     success: float = 2.0
     # Scales that make each comfort cost of order 0.1-1 per episode at the simulated MPC's levels
-    # (~20 N/s, ~0.35 rad/s; Table I's 6.4 N/s and 0.1 rad/s made standing still the best return).
+    # (~20 N/s, ~0.35 rad/s): at Table I's levels the MPC's own comfort costs outweigh progress
+    # and success, and standing still has the best return.
     force_rate_scale: float = 30.0
     heading_rate_scale: float = 0.5
-    f_max: float = 40.0
 
 
 @dataclass
@@ -158,6 +160,8 @@ class EnvConfig:
     locomotion: str = "kinematic"
     obs_mode: str = "dict"
     privileged: bool = False
+    # env.render()'s camera: "chase" (oblique, follows robot and person) or "top" (map from above)
+    render_view: str = "chase"
     rates: RatesConfig = field(default_factory=RatesConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     rope: RopeConfig = field(default_factory=RopeConfig)
@@ -173,6 +177,7 @@ class EnvConfig:
             "traction": ("fcd", "elastic", "inelastic"),
             "locomotion": ("kinematic",),
             "obs_mode": ("dict", "flat"),
+            "render_view": ("chase", "top"),
         }
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:

@@ -136,7 +136,9 @@ class GuideEnv(gym.Env):
         self.observer = ObservationBuilder(self.cfg, info, privileged=self.cfg.privileged)
         obs = self._observe()
         self._record()
-        return self._format(obs), {"scenario": info, "human_params": self.human_params, "episode_seed": self.episode_seed}
+        # "truth" is for logging only: no controller or run loop reads it (tests/env/test_truth.py)
+        truth = {"human_params": self.human_params}
+        return self._format(obs), {"scenario": info, "episode_seed": self.episode_seed, "truth": truth}
 
     def _resolve_scenario(self) -> Scenario:
         if self.cfg.scenario == "random_office":
@@ -164,7 +166,9 @@ class GuideEnv(gym.Env):
         self._apply_command(self.scale.to_command(a))
         tension = self._simulate()
         self.t += self.dt
-        rope_vec = self.human_xy - np.array(self._fixed_point())
+        # The person walks towards the pull as seen from their walked track: a gait's sway
+        # moves the body, not the way they steer.
+        rope_vec = self._track() - np.array(self._fixed_point())
         d = float(np.linalg.norm(rope_vec))
         rope_dir = -rope_vec / d if d > 1e-9 else np.zeros(2)
         q_before = self.human.q
@@ -200,7 +204,8 @@ class GuideEnv(gym.Env):
         """Lock (True) or release the reel, as the FCD's HOLD command does on the robot.
 
         Controllers ask for it through a ``fcd_hold`` attribute, which the run loops forward;
-        the paper's identification manoeuvre runs with the reel held.
+        the paper identifies the person with the reel held; the MPC here identifies with the
+        force loop on and does not ask for it.
         """
         self.traction.hold = bool(hold)
         if hold:
@@ -314,7 +319,7 @@ class GuideEnv(gym.Env):
             "progress": r.progress * progress,
             "force_rate": -r.force_rate * (f_dot / r.force_rate_scale) ** 2 * w,
             "heading_rate": -r.heading_rate * (heading_rate / r.heading_rate_scale) ** 2 * w,
-            "over_fmax": -r.over_fmax * float(tension > r.f_max) * w,
+            "over_fmax": -r.over_fmax * float(tension > self.cfg.human.F_max) * w,
             "state_change": -r.state_change * float(self.human.q != q_before),
             "collision": -r.collision * float(events["human_collision"] or events["robot_collision"]),
             "rope_contact": -r.rope_contact * float(events["rope_contact"]),
@@ -336,13 +341,13 @@ class GuideEnv(gym.Env):
         return d / self.cfg.human.step_T
 
     def episode_metrics(self, success: bool) -> dict[str, float]:
-        """DESIGN.md's metrics from ground truth; the heading from the walked track once per human step."""
+        """docs/design.md's metrics from ground truth; the heading from the walked track once per human step."""
         log, n, dt = self._log, self.human.steps_per_decision, self.dt
         force, q, track = np.array(log["force"]), np.array(log["q"]), np.array(log["track"])
         return M.EpisodeMetrics(
             F_dot_rms=M.f_dot_rms(force, dt),
             theta_dot_rms=M.theta_dot_rms(track[::n], n * dt, q[::n], MIN_HUMAN_STEP),
-            t_over_Fmax=M.t_over_fmax(force, dt, self.cfg.reward.f_max),
+            t_over_Fmax=M.t_over_fmax(force, dt, self.cfg.human.F_max),
             n_state_changes=M.n_state_changes(q),
             success=success,
             time_to_goal=self.t if success else float("nan"),
@@ -358,13 +363,15 @@ class GuideEnv(gym.Env):
 
     # ------------------------------------------------------------ render
     def render(self):
+        """rgb_array: robot, rope (coloured by tension) and person, 640x480, from the
+        ``render_view`` camera ("chase" or "top"); see guide_env/camera.py. Nothing is built before."""
         if self.render_mode != "rgb_array":
             return None
-        x, y, yaw = self.robot.pose()
-        view = pb.computeViewMatrixFromYawPitchRoll([x, y, 0.3], 4.5, math.degrees(yaw) - 90, -50, 0, 2, physicsClientId=self.client)
-        proj = pb.computeProjectionMatrixFOV(60, 4 / 3, 0.1, 30, physicsClientId=self.client)
-        _, _, rgba, _, _ = pb.getCameraImage(320, 240, view, proj, renderer=pb.ER_TINY_RENDERER, physicsClientId=self.client)
-        return np.asarray(rgba, dtype=np.uint8).reshape(240, 320, 4)[:, :, :3]
+        if getattr(self, "_camera", None) is None:
+            from guide_env.camera import SceneCamera
+
+            self._camera = SceneCamera(self)
+        return self._camera.render()
 
     def close(self) -> None:
         if getattr(self, "client", None) is not None and pb.isConnected(self.client):

@@ -79,8 +79,11 @@ class HumanModel:
         self.sway_phase = float(rng.uniform(0, 2 * math.pi))
         self.t = 0.0
         self.state_changes = 0
-        # Sway moves the body, not the walked track the comfort metrics read.
+        # Sway moves the body, not the walked track the comfort metrics read. The body moves
+        # with a step's sway velocity during the next step's physics, so the offset takes it
+        # in one step later.
         self.sway_offset = np.zeros(2)
+        self._sway_velocity_last = np.zeros(2)
 
     def step(self, tension: float, rope_dir: np.ndarray) -> np.ndarray:
         """Take the rope's tension (N) and unit direction (hand -> robot); return the body velocity."""
@@ -114,11 +117,13 @@ class HumanModel:
 
     def _sway_velocity(self, rope_dir: np.ndarray) -> np.ndarray:
         """Lateral body sway at half the step rate while walking (one sway cycle per two steps)."""
+        self.sway_offset = self.sway_offset + self._sway_velocity_last * self.dt
         if self.q == 0 or self.p.sway == 0.0:
-            return np.zeros(2)
-        w = math.pi * self.p.step_hz
-        self.sway_phase += w * self.dt
-        lateral = np.array([-rope_dir[1], rope_dir[0]])
-        v = self.p.sway * w * math.cos(self.sway_phase) * lateral
-        self.sway_offset = self.sway_offset + v * self.dt
+            v = np.zeros(2)
+        else:
+            w = math.pi * self.p.step_hz
+            self.sway_phase += w * self.dt
+            lateral = np.array([-rope_dir[1], rope_dir[0]])
+            v = self.p.sway * w * math.cos(self.sway_phase) * lateral
+        self._sway_velocity_last = v
         return v

@@ -101,23 +101,6 @@ def n_state_changes(q: np.ndarray) -> int:
     return int(np.count_nonzero(q[1:] != q[:-1]))
 
 
-def planned_force_series(times: np.ndarray, planned_forces: np.ndarray, dt: float) -> np.ndarray:
-    """The MPC's planned force magnitudes resampled (linearly) at the control rate.
-
-    The planner runs slower than the control loop; differencing its raw series at the control
-    rate would be wrong, so the `planned` row interpolates first. Samples are at
-    times[0] + k dt up to times[-1].
-    """
-    t = np.asarray(times, dtype=float)
-    f = _magnitude(planned_forces, "planned_forces")
-    if t.shape != f.shape or len(t) < 1 or not np.isfinite(t).all():
-        raise ValueError(f"times and planned_forces must be finite with the same length, got {t.shape}, {f.shape}")
-    if np.any(np.diff(t) <= 0):
-        raise ValueError("times must be strictly increasing")
-    grid = t[0] + _positive_dt(dt) * np.arange(int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1)
-    return np.interp(grid, t, f)
-
-
 @dataclass(frozen=True)
 class EpisodeMetrics:
     """What ``info["metrics"]`` holds at the end of an episode."""
@@ -204,18 +187,21 @@ def fair_rci(reference_rows: Mapping[str, object], method_name: str, method_row:
              weights: str | Sequence[float] = "paper") -> float:
     """RCI of one method over the fixed reference rows plus that method alone.
 
-    ``reference_rows`` maps exactly the names in REFERENCE_METHODS to their four metrics (a
-    sequence or a mapping with METRIC_KEYS). Because every method is scored against the same
-    four rows and nothing else, adding a method never changes another's RCI. A reference
-    method scores against the four rows with its own row replaced by ``method_row``.
+    ``reference_rows`` maps names in REFERENCE_METHODS, mpc and planned among them, to their
+    four metrics (a sequence or a mapping with METRIC_KEYS); inelastic and elastic may be left
+    out (a row with no paired success). Because every method is scored against the same rows
+    and nothing else, adding a method never changes another's RCI. A reference method scores
+    against the rows with its own row replaced by ``method_row``.
     """
-    if set(reference_rows) != set(REFERENCE_METHODS):
-        raise ValueError(f"reference_rows must have exactly the keys {REFERENCE_METHODS}, got {sorted(reference_rows)}")
-    rows = {name: _as_row(name, reference_rows[name]) for name in REFERENCE_METHODS}
+    names = [n for n in REFERENCE_METHODS if n in reference_rows]
+    if set(reference_rows) - set(REFERENCE_METHODS) or not {"mpc", "planned"} <= set(names):
+        raise ValueError(f"reference_rows must hold mpc and planned, and only names of {REFERENCE_METHODS}; "
+                         f"got {sorted(reference_rows)}")
+    rows = {name: _as_row(name, reference_rows[name]) for name in names}
     mine = _as_row(method_name, method_row)
     if method_name in rows:
         rows[method_name] = mine
-        return float(topsis(np.array(list(rows.values())), weights)[REFERENCE_METHODS.index(method_name)])
+        return float(topsis(np.array(list(rows.values())), weights)[names.index(method_name)])
     return float(topsis(np.vstack([*rows.values(), mine]), weights)[-1])
 
 
@@ -229,8 +215,8 @@ class Verdict:
 def comparison_verdict(method_stats: Mapping[str, float], mpc_stats: Mapping[str, float]) -> Verdict:
     """Does a method count as more comfortable than the MPC? Doing less is not comfort.
 
-    Stats hold ``success_rate`` (0..1), ``time_to_goal`` (mean over the paired successful
-    episodes, s) and ``rci``. A method is comparable only if its success rate is at least mpc's
+    Stats hold ``success_rate`` (0..1, over all episodes), ``time_to_goal`` (s, the mean over
+    the seeds on which the method and the reference rows all succeeded, for both) and ``rci``. A method is comparable only if its success rate is at least mpc's
     minus 2 points and its mean time to goal is at most 1.2x mpc's; then it is more comfortable
     if its RCI is higher.
     """
@@ -248,45 +234,3 @@ def comparison_verdict(method_stats: Mapping[str, float], mpc_stats: Mapping[str
         return Verdict(False, False, f"mean time to goal {t:.1f} s exceeds 1.2x mpc's {t_mpc:.1f} s")
     better = float(method_stats["rci"]) > float(mpc_stats["rci"])
     return Verdict(True, better, f"RCI {float(method_stats['rci']):.4f} vs mpc's {float(mpc_stats['rci']):.4f}")
-
-
-@dataclass(frozen=True)
-class PairedMeans:
-    seeds: tuple[int, ...]  # the seeds on which every method succeeded
-    means: dict[str, dict[str, float]]  # method -> metric -> mean over those seeds (nan if none)
-    success_rate: dict[str, float]  # method -> successes / episodes, over all its episodes
-
-
-def paired_means(episodes_by_method: Mapping[str, Sequence[Mapping[str, object]]],
-                 keys: Sequence[str] = (*METRIC_KEYS, "time_to_goal")) -> PairedMeans:
-    """Means of ``keys`` per method over the seeds where every compared method succeeded.
-
-    Pairing by seed means every method is averaged over the same humans and routes, and a
-    method cannot look comfortable by failing the hard episodes (a failed episode's metrics
-    are not comparable: it may have stopped early). Success rates use all episodes.
-    """
-    if not episodes_by_method:
-        raise ValueError("episodes_by_method is empty")
-    succeeded: dict[str, dict[int, Mapping[str, object]]] = {}
-    rates: dict[str, float] = {}
-    for name, episodes in episodes_by_method.items():
-        if not episodes:
-            raise ValueError(f"method {name!r} has no episodes")
-        seen: set[int] = set()
-        wins: dict[int, Mapping[str, object]] = {}
-        for ep in episodes:
-            if "seed" not in ep or "success" not in ep:
-                raise ValueError(f"every episode of {name!r} needs 'seed' and 'success'")
-            seed = int(ep["seed"])  # type: ignore[arg-type]
-            if seed in seen:
-                raise ValueError(f"method {name!r} has seed {seed} twice")
-            seen.add(seed)
-            if ep["success"]:
-                wins[seed] = ep
-        succeeded[name] = wins
-        rates[name] = len(wins) / len(episodes)
-    common = sorted(set.intersection(*(set(w) for w in succeeded.values())))
-    means = {name: {k: (float(np.mean([float(wins[s][k]) for s in common]))  # type: ignore[arg-type]
-                        if common else float("nan")) for k in keys}
-             for name, wins in succeeded.items()}
-    return PairedMeans(tuple(common), means, rates)

@@ -1,7 +1,7 @@
-"""Collision geometry of a map: boundary cells merged into boxes, grouped into a few compound bodies.
+"""Collision geometry of a map: boundary cells merged into boxes, grouped into a few mesh bodies.
 
-Hundreds of separate bodies make PyBullet's broadphase tens of times slower, so the boxes go
-into at most ``max_bodies`` compound bodies, each a spatial tile of the map.
+Hundreds of separate bodies make PyBullet's broadphase tens of times slower, so the boxes' sides
+go into at most ``max_bodies`` static triangle-mesh bodies, each a spatial tile of the map.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """The paper's two-stage MPC behind the guide_env controller protocol.
 
-Per episode: an optional identification manoeuvre (reel held, the robot accelerates along the
-reference path, alpha and beta fitted from the load cell and the UKF), then guidance: stage 1
+Per episode: an optional identification manoeuvre (the FCD ramps the tension slowly while the
+robot follows the reference path at the prior's speed; alpha and beta fitted from walked
+distance against force impulse), then guidance: stage 1
 (HumanMotionPlanner) at 5 Hz, warm-started, planning forces and robot poses along the
 reference path; stage 2 (RobotMPC) at every control step (20 Hz) tracking the plan's robot
 poses. The FCD is commanded the planned force magnitude of the next control step.
@@ -16,8 +17,9 @@ and the env ignores it.
 Failures never raise: a failed plan keeps the previous one (it is time-indexed, so it shifts
 by itself); after ``max_planner_failures`` in a row, or when the kept plan runs out, the robot
 stops, the commanded force eases down below F_th (the person stands) and the robot moves,
-obstacle-aware, to the path a rope length ahead of the person until a plan succeeds again. A failed robot MPC
-solve reuses the previous solution's next input, then stops.
+obstacle-aware, to a straight-pull pose (else the path a rope length ahead of the person) until
+a plan succeeds again. A failed robot MPC solve reuses the previous solution's next input, then
+starts the safe stop.
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ class ControllerParams:
     reposition_tolerance: float = 0.12  # m (and rad / 2) from that pose before plans resume ...
     reposition_timeout: float = 4.0  # s ... or after this long repositioning (plus a route's time)
     # m the person may move (their stop takes a reaction time and a step) before that pose is
-    # chosen anew: one chosen while they still walked leaned the robot against the way on
+    # chosen anew: one chosen while they still walk can lean the robot against the way on
     retarget_distance: float = 0.2
     # shield: a walking person whose estimated track over this horizon (reaction delay plus the
     # 0.2 s decision step) comes within shield_margin of a wall is stopped at once by a force
@@ -169,12 +171,12 @@ class MPCController:
         self.stop_human = np.zeros(2)  # where the person was when that pose was chosen
         self.F_cmd = 0.0
         self.last_replan_t = -np.inf
-        self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction", "human", "q")}
+        self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction")}
         self.timing: dict[str, list[float]] = {"planner": [], "robot": []}
         self.fcd = cfg.traction == "fcd"
         # only the FCD can ramp the tension gently; by the robot's speed alone a fixed string is
-        # a delayed loop of gain K alpha (oscillating on the elastic rope, 270 N on the inelastic
-        # leash in the simulator): there the prior alpha, beta are used
+        # a delayed loop of gain K alpha (it oscillates on the elastic rope and overshoots far past
+        # F_max on the inelastic leash): there the prior alpha, beta are used
         self.identifying = ip.enabled and self.fcd
         self.s_mid = 0.5 * (cfg.fcd.s_min + cfg.fcd.s_max)
         self.id_log: dict[str, list] = {"t": [], "force": [], "s": []}
@@ -192,7 +194,7 @@ class MPCController:
         }
 
     def _planner_params(self, cfg) -> HumanPlannerParams:
-        hp = self.config.human
+        hp = dataclasses.replace(self.config.human, F_max=cfg.human.F_max)  # the env's comfort limit
         if cfg.traction == "fcd":
             # l = s + L0 + F/K with the reel's travel s in [s_min, s_max] for every planned F
             # (a margin keeps the reel off its stops): the yaml's 0.9..1.6 m asks the reel for more
@@ -214,6 +216,7 @@ class MPCController:
         command = self._identify_step(t, pose, human, force, observation) if self.identifying else None
         if command is None:
             command = self._guide_step(t, pose, human, force, observation)
+        self._log_planned(t, pose, human, float(command[3]))
         action = self.scale.to_action(command)
         # the robot's command filter, as the env applies it: stage 2 plans on from its output
         target = self.scale.to_command(action)[:3]
@@ -267,7 +270,7 @@ class MPCController:
     def _manoeuvre_ends_ahead(self, s_robot: float, speed: float) -> bool:
         """The path turns within the next 2 s of travel plus a metre, or ends there, or the
         person's path up to there passes a narrow place: the manoeuvre has no shield, and a
-        person walking the rope's line, not the path, hit a door jamb."""
+        person walks the rope's line, not the path, which can meet a door jamb."""
         ip = self.config.identification
         ahead = 2.0 * speed + 1.0
         s = np.linspace(s_robot, s_robot + ahead, 6)
@@ -438,10 +441,9 @@ class MPCController:
                 self.stats["routed_stops"] += 1
         if self.stop_route is None:
             if point_segment_distance(human[None], pose[:2], target[:2])[0] < keep:
-                # no way round the person: a line through them had stage 2 slide round its ring
-                # towards them, its relaxed rows an inch nearer each solve (random_office 3008
-                # backed into a person standing in the door it had to pass); hold until the
-                # stop times out and plans start from here
+                # no way round the person: on a line through them stage 2 slides round its ring
+                # towards them, its relaxed rows giving way a little each solve, until it backs
+                # into them; hold until the stop times out and plans start from here
                 return np.tile(pose, (self.rp.M + 1, 1))
             d = target[:2] - pose[:2]
             dyaw = float(wrap_angle(target[2] - pose[2]))
@@ -524,7 +526,7 @@ class MPCController:
                 continue
             for turn in (lean, 0.0, 0.5 * lean, math.pi / 6, -math.pi / 6, math.pi / 3, -math.pi / 3):
                 if turn * lean < 0:
-                    continue  # turned from the way on: random_office 1000008 stood facing back for 130 s
+                    continue  # turned from the way on: every plan from a robot facing back fails
                 yaw = phi + turn
                 xd = xf + self.d_cf * np.array([math.cos(yaw), math.sin(yaw)])
                 if not self._on_route(xd[None])[0]:
@@ -539,9 +541,9 @@ class MPCController:
     @staticmethod
     def _shifted_guess(plan: HumanPlan) -> np.ndarray:
         """Stage 1's guess (N, 4: F, phi, l, theta for k = 1..N) one planner step after ``plan``:
-        a plan the map check rejected starts the next cold solve (stage 1 saw only the points
-        near its own guess, and a plan that came near other walls was rejected call after call
-        from the same sight guess: random_office 1000002 stood 140 s)."""
+        a plan the map check rejected starts the next cold solve: stage 1 sees only the points
+        near its own guess, so a plan that came near other walls would be rejected call after
+        call from the same sight guess."""
         w = np.column_stack([np.linalg.norm(plan.F, axis=1), np.arctan2(plan.e_F[:, 1], plan.e_F[:, 0]), plan.l, plan.theta])
         return np.vstack([w[2:], w[-1:]])
 
@@ -594,8 +596,8 @@ class MPCController:
         ref = self._reference(self.s_h)
         try:
             # F_0: the force commanded now, not the load cell's, where the FCD delivers it: the
-            # plans then continue one another (no restart from the noisy, lagging measurement,
-            # which made the planned force swing replan to replan)
+            # plans then continue one another (restarting from the noisy, lagging measurement
+            # makes the planned force swing replan to replan)
             F0 = self.F_cmd if self.fcd and abs(self.F_cmd - force) < self.params.force_continuity else force
             F0 = max(F0, 0.0)
             seed, self.rejected = self.rejected, None
@@ -614,8 +616,8 @@ class MPCController:
                 self.stats["plans_rejected"] += 1
                 self.planner.reset()  # do not warm-start the next plan from this one ...
                 # ... but start it there, cold (its points then include the walls it came near);
-                # once: a seeded plan rejected again goes back to the sight guess (seeding from
-                # seeded rejects kept random_office 3003 on plans that left the route)
+                # once: a seeded plan rejected again goes back to the sight guess (so no reject
+                # feeds on itself)
                 self.rejected = plan if seed is None else None
             self.timing["planner"].append(plan.solve_time_s)
         except (ValueError, RuntimeError):  # e.g. the estimate puts the human on the fixed point
@@ -635,12 +637,6 @@ class MPCController:
             return  # the plan is good, but keep repositioning: it started from the pose that failed
         self.stopping = False
         self.plan, self.t_plan, self.plan_valid_s = plan, t, valid_s
-        Fm = np.linalg.norm(plan.F, axis=1)
-        self.planned["t"].append(t + self.hp.T)
-        self.planned["force"].append(float(Fm[1]))
-        self.planned["direction"].append(float(math.atan2(plan.e_F[1, 1], plan.e_F[1, 0])))
-        self.planned["human"].append(plan.xh[1].copy())
-        self.planned["q"].append(int(plan.q[1]))
 
     def _plan_clear(self, plan: HumanPlan) -> float:
         """Seconds of the plan, from its start, that keep the human, the robot's circles and the
@@ -759,14 +755,27 @@ class MPCController:
         )
 
     # ----------------------------------------------------------------- outputs
+    def _log_planned(self, t: float, pose: np.ndarray, human: np.ndarray, force: float) -> None:
+        """Every step's commanded force and its planned direction, identification and safe stops
+        included: the `planned` row is the plan as a whole, not only its accepted stretches."""
+        if self.identifying:  # the manoeuvre walks the person along the reference path
+            e = self.path.point_beyond(self.s_h + 0.1) - self.path.point_beyond(self.s_h)
+        elif self.plan is not None and not self.stopping:
+            k = min(int(round((t - self.t_plan + self.dt) / self.hp.T)), len(self.plan.e_F) - 1)
+            e = self.plan.e_F[k]
+        else:  # a safe stop tracks no plan: the pull, if any, is along the rope
+            fx, fy = self._fixed_point(pose)
+            e = (fx - human[0], fy - human[1])
+        self.planned["t"].append(t)
+        self.planned["force"].append(force)
+        self.planned["direction"].append(math.atan2(e[1], e[0]))
+
     def planned_series(self) -> dict[str, np.ndarray] | None:
-        """The first planned step of each stage-1 plan: time, force magnitude (N), direction
-        (rad, world), predicted human position (n, 2) and state; None before any plan."""
-        if len(self.planned["t"]) < 2:
+        """At every control step: time (s), the commanded force magnitude (N) and the direction
+        (rad, world) the plan pulls in; None before the first step."""
+        if not self.planned["t"]:
             return None
-        out = {k: np.asarray(v, dtype=float) for k, v in self.planned.items()}
-        out["human"] = out["human"].reshape(-1, 2)
-        return out
+        return {k: np.asarray(v, dtype=float) for k, v in self.planned.items()}
 
     def solve_times(self) -> dict[str, np.ndarray]:
         """Wall times (s) of every stage-1 and stage-2 solve of the episode (bench/mpc_timing.py)."""

@@ -1,4 +1,4 @@
-"""Parameters of the two-stage MPC and the identification (defaults: DESIGN.md).
+"""Parameters of the two-stage MPC and the identification (defaults: docs/design.md).
 
 `load_mpc_config` reads `configs/mpc.yaml`; every key is optional, an unknown key
 or a value of the wrong kind is a ValueError naming it.
@@ -21,7 +21,7 @@ class RobotGeometry:
 
     d_cf: float = 0.35  # fixed point of the traction device behind the centre (m)
     circle_offset: float = 0.18  # body circles at +-offset along the body axis (m)
-    r_d: float = 0.235  # robot circle radius (m): covers the chassis (0.58 x 0.39 m) from +-0.18 m (0.2 left its corners out)
+    r_d: float = 0.235  # robot circle radius (m): covers the chassis (0.58 x 0.39 m) from +-0.18 m (0.2 leaves its corners out)
     r_h: float = 0.3  # human circle radius (m)
     d_s: float = 0.1  # safety margin (m)
     r_obs: float = 0.025  # obstacle point radius: half the grid resolution (m)
@@ -39,9 +39,9 @@ class IpoptOptions:
     constr_viol_tol: float = 1e-6  # absolute (m for clearances); IPOPT's default 1e-4 is loose
     acceptable_constr_viol_tol: float = 1e-5
     mu_init: float = 1e-2  # cold starts
-    # warm starts sit next to the optimum: a barrier started at 1e-2 pulls them back to the
-    # central path first (paper_route stage 1: 20 iterations a warm solve at 1e-2, 13 at 1e-4;
-    # at 1e-5, 11, but the hairpin test's warm-started stop schedules no longer restarted)
+    # warm starts sit next to the optimum: a barrier started at mu_init pulls them back to
+    # the central path first, costing iterations; much lower (1e-5), warm-started stop
+    # schedules at a hairpin (configs/scenarios/hairpin.yaml) do not plan the restart
     warm_mu_init: float = 1e-4
     hessian_approximation: str = "exact"
     warm_start: bool = True
@@ -56,7 +56,7 @@ class HumanPlannerParams:
     N: int = 15
     T: float = 0.2
     F_min: float = 2.0
-    F_max: float = 40.0
+    F_max: float = 40.0  # N; MPCController takes the env config's human.F_max, the one comfort limit
     F_th: float = 8.0
     delta_F: float = 15.0  # N/s; a change of delta_F*T in one step starts or stops walking
     guard_margin: float = 0.05  # N kept between planned forces and the switching thresholds
@@ -82,20 +82,20 @@ class HumanPlannerParams:
     w_slack: float = 10000.0
     slack_max: float = 0.05
     # NLP solves per plan() at most, the second capped at probe_max_iter IPOPT iterations: bounds
-    # a call's time (walking solves take 5-16 iterations; an infeasible schedule ran 50-70
-    # before IPOPT gave up; a stop schedule at a hairpin needs 25-40)
+    # a call's time (walking solves take 5-16 iterations; an infeasible schedule runs 50-70
+    # before IPOPT gives up; a stop schedule at a hairpin needs 25-40)
     max_schedule_tries: int = 2
     probe_max_iter: int = 40
     # a solve stopped at its iteration cap whose last iterate keeps every row and bound to
-    # this (m, N, rad) is a plan, if not the optimum: restarts from a safe stop reach a
-    # feasible point in the cap but not IPOPT's optimality tolerance (random_office 1000002:
-    # every call "infeasible" for 140 s, its stop schedule 0.1 mm off at the 40-iteration cap)
+    # this (m, N, rad) is a plan, if not the optimum: restarts from a safe stop often reach a
+    # feasible point within the cap but not IPOPT's optimality tolerance, and would otherwise
+    # count as infeasible call after call
     capped_feasibility_tol: float = 1e-3
     # (vx_min, vx_max, vy_max, omega_max) the planned robot steps should keep, w_reach per
     # squared excess: stage 2's times its walking discount D (`stage_1_robot_limits`;
     # load_mpc_config sets them), so the rope direction planned is one stage 2 can give
-    # (without, plans swung the robot 0.6 m and 1.3 rad in 0.2 s at doors; the person,
-    # pulled where the robot really was, hit the jamb)
+    # (without, plans swing the robot round door jambs faster than it walks, and the person,
+    # pulled from where the robot really is, walks into the jamb)
     robot_limits: tuple[float, float, float, float] = field(default_factory=lambda: stage_1_robot_limits(RobotMPCParams()))
     w_reach: float = 3000.0  # per (m or rad per step)^2 beyond robot_limits: 0.1 m/s over for a step costs 1.2
     geometry: RobotGeometry = field(default_factory=RobotGeometry)

@@ -58,7 +58,7 @@ def test_same_seed_gives_every_traction_mode_the_same_human():
     people = []
     for traction in ("fcd", "elastic", "inelastic"):
         e = gym.make("GuideDog-v0", scenario="corridor", traction=traction)
-        people.append(e.reset(seed=11)[1]["human_params"])
+        people.append(e.reset(seed=11)[1]["truth"]["human_params"])
         e.close()
     assert people[0] == people[1] == people[2]
 
@@ -146,7 +146,7 @@ def test_rgb_array_render_is_an_image():
     e.reset(seed=0)
     img = e.render()
     e.close()
-    assert img.shape == (240, 320, 3) and img.dtype == np.uint8 and img.std() > 0
+    assert img.shape == (480, 640, 3) and img.dtype == np.uint8 and img.std() > 0
 
 
 def test_a_user_scenario_on_the_willow_slam_map_runs_to_the_goal():
@@ -164,7 +164,7 @@ def test_lidar_sees_willow_walls():
 
 
 def test_a_person_touching_a_wall_collides_and_one_a_centimetre_off_does_not(env):
-    """PyBullet reports contact points up to 2 cm apart; only touching counts (DESIGN.md)."""
+    """PyBullet reports contact points up to 2 cm apart; only touching counts (docs/design.md)."""
     import pybullet as pb
 
     env.reset(seed=0)

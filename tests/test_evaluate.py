@@ -1,31 +1,85 @@
-"""evaluate.py end to end on a tiny run: every output file, then a resume that runs nothing."""
+"""evaluate.py end to end: the summary agrees with the episodes, resumes never mix settings."""
 
 from __future__ import annotations
 
 import json
+import math
+
+import pytest
 
 import evaluate
 
 
-def test_tiny_run_writes_everything_and_resumes(tmp_path, capsys):
+def _lines(out) -> list[dict]:
+    return [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+
+
+def test_tiny_run_summarises_its_episodes_and_resumes(tmp_path, capsys) -> None:
     out = tmp_path / "eval"
     argv = ["--controllers", "mpc,baseline", "--scenario", "corridor", "--episodes", "1", "--seed", "0",
             "--workers", "2", "--out", str(out)]
     assert evaluate.main(argv) == 0
-    for name in ("summary.json", "summary.md", "episodes.jsonl"):
-        assert (out / name).stat().st_size > 0
-    lines = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
-    assert sorted(d["controller"] for d in lines) == ["baseline", "mpc"]
-    mpc = next(d for d in lines if d["controller"] == "mpc")
+    lines = {d["controller"]: d for d in _lines(out)}
+    assert sorted(lines) == ["baseline", "mpc"]
+    mpc = lines["mpc"]
     assert mpc["metrics_identification"] and mpc["metrics_guidance"]  # the identification split
     assert mpc["controller_stats"]["identification_end_t"] > 0
-    assert sorted(p.name for p in (out / "series").glob("*.npz")) == ["baseline__0.npz", "mpc__0.npz"]
+    assert mpc["settings"]["scenario"] == "corridor" and mpc["settings"]["model"]  # mpc.yaml's digest
+    assert lines["baseline"]["settings"]["model"] is None
+    summary = json.loads((out / "summary.json").read_text())["controllers"]
+    for name, d in lines.items():
+        assert summary[name]["success_rate"] == float(d["metrics"]["success"])
+    if mpc["metrics"]["success"]:
+        assert summary["mpc"]["F_dot_rms"]["mean"] == mpc["metrics"]["F_dot_rms"]
+        assert summary["planned"]["F_dot_rms"]["mean"] == mpc["planned"]["F_dot_rms"]
+        assert summary["planned"]["source"] == "mpc" and summary["mpc"]["paired_seeds"] == 1
     plots = sorted(p.name for p in (out / "plots").glob("*.png"))
     assert plots == ["force_baseline.png", "force_mpc.png", "trajectory_baseline.png", "trajectory_mpc.png"]
-    summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["controllers"]) >= {"mpc", "baseline"}
+    table = (out / "summary.md").read_text()
+    assert "| mpc | 1 |" in table and "| planned | 1 |" in table
     capsys.readouterr()
 
     assert evaluate.main(argv) == 0
     assert "resuming: 2 episodes already in" in capsys.readouterr().out
-    assert len((out / "episodes.jsonl").read_text().splitlines()) == 2
+    assert len(_lines(out)) == 2
+
+
+def test_a_resume_with_another_scenario_is_refused(tmp_path, capsys) -> None:
+    """corridor's episodes were once reported under l_turn (success 1.00 against l_turn's 0.50)."""
+    out = tmp_path / "eval"
+    common = ["--controllers", "stand", "--episodes", "1", "--workers", "1", "--out", str(out)]
+    assert evaluate.main([*common, "--scenario", "corridor"]) == 0
+    before = (out / "episodes.jsonl").read_bytes()
+    capsys.readouterr()
+    assert evaluate.main([*common, "--scenario", "l_turn"]) == 2
+    err = capsys.readouterr().err
+    assert "other settings" in err and "'corridor' (now 'l_turn')" in err and "--fresh" in err
+    assert (out / "episodes.jsonl").read_bytes() == before
+    assert evaluate.main([*common, "--scenario", "corridor", "--human", "paper"]) == 2
+    assert "human 'population' (now 'paper')" in capsys.readouterr().err
+    assert evaluate.main([*common, "--scenario", "l_turn", "--fresh"]) == 0
+    assert [d["settings"]["scenario"] for d in _lines(out)] == ["l_turn"]
+
+
+def test_a_torn_last_line_is_cut_and_its_episode_runs_again(tmp_path, capsys) -> None:
+    out = tmp_path / "eval"
+    argv = ["--controllers", "stand", "--scenario", "corridor", "--episodes", "2", "--workers", "1",
+            "--out", str(out)]
+    assert evaluate.main(argv) == 0
+    text = (out / "episodes.jsonl").read_text()
+    whole = text.splitlines()
+    (out / "episodes.jsonl").write_text(whole[0] + "\n" + whole[1][: len(whole[1]) // 2])
+    capsys.readouterr()
+    assert evaluate.main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "torn line" in printed and "1 to run" in printed
+    lines = _lines(out)
+    assert sorted(d["seed"] for d in lines) == [0, 1]
+    assert all(not d["metrics"]["success"] and math.isnan(d["metrics"]["time_to_goal"]) for d in lines)
+
+
+@pytest.mark.parametrize("bad", [["--controllers", "nope"], ["--controllers", "ppo:/no/such/folder"]])
+def test_bad_controllers_fail_before_any_episode(tmp_path, capsys, bad) -> None:
+    out = tmp_path / "eval"
+    assert evaluate.main([*bad, "--scenario", "corridor", "--episodes", "1", "--out", str(out)]) == 2
+    assert "error:" in capsys.readouterr().err and not (out / "episodes.jsonl").exists()

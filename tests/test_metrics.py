@@ -18,8 +18,6 @@ from guide_env.metrics import (
     fair_rci,
     heading_series,
     n_state_changes,
-    paired_means,
-    planned_force_series,
     t_over_fmax,
     theta_dot_rms,
     topsis,
@@ -73,16 +71,6 @@ def test_t_over_fmax_and_state_changes() -> None:
     assert n_state_changes([True]) == 0
 
 
-def test_planned_force_series_interpolates_to_control_rate() -> None:
-    times = np.array([0.0, 0.2, 0.4, 0.6])
-    planned = np.array([10.0, 12.0, 14.0, 16.0])
-    f = planned_force_series(times, planned, DT)
-    assert len(f) == 13 and np.allclose(f, 10.0 + 10.0 * np.arange(13) * DT)
-    assert f_dot_rms(f, DT) == pytest.approx(10.0)
-    with pytest.raises(ValueError, match="increasing"):
-        planned_force_series([0.0, 0.0], [1.0, 2.0], DT)
-
-
 def test_episode_metrics_holds_every_field() -> None:
     t = np.arange(0.0, 5.0, DT)
     pos = np.stack([0.5 * t, np.zeros_like(t)], axis=1)
@@ -102,7 +90,26 @@ def test_paper_weights_reproduce_table_i_rci() -> None:
     rci = topsis(TABLE, WEIGHTS["paper"])
     expected = [PAPER_TABLE_I[m]["RCI"] for m in REFERENCE_METHODS]
     assert np.allclose(np.round(rci, 4), expected, atol=0)
-    assert topsis(TABLE, "equal").shape == (4,)
+
+
+def test_topsis_matches_its_definition_and_the_weights_decide_the_order() -> None:
+    """Row a is best on force rate, row b on heading rate: the paper's weights (heading rate
+    0.579) put b first, equal weights a; each closeness is computed here from the definition."""
+    m = np.array([[1.0, 0.30, 0.0, 4.0], [3.0, 0.10, 0.0, 4.0], [2.0, 0.20, 0.0, 8.0]])
+    for preset in ("paper", "equal"):
+        w = np.array(WEIGHTS[preset])
+        v = [[m[i, j] / math.sqrt(sum(m[r, j] ** 2 for r in range(3))) * w[j] if m[:, j].any() else 0.0
+              for j in range(4)] for i in range(3)]
+        best = [min(v[i][j] for i in range(3)) for j in range(4)]
+        worst = [max(v[i][j] for i in range(3)) for j in range(4)]
+        expected = []
+        for row in v:
+            d_plus = math.dist(row, best)
+            d_minus = math.dist(row, worst)
+            expected.append(d_minus / (d_plus + d_minus))
+        assert np.allclose(topsis(m, preset), expected, rtol=1e-12)
+    assert np.argmax(topsis(m, "paper")) == 1
+    assert np.argmax(topsis(m, "equal")) == 0
 
 
 def test_zero_column_contributes_nothing() -> None:
@@ -132,8 +139,18 @@ def test_fair_rci_is_independent_of_other_methods() -> None:
     assert fair_rci(REFERENCE, "mpc", REFERENCE["mpc"]) == pytest.approx(0.8820, abs=5e-5)
     rows_as_dicts = {m: {k: PAPER_TABLE_I[m][k] for k in METRIC_KEYS} for m in REFERENCE_METHODS}
     assert fair_rci(rows_as_dicts, "ppo", dict(zip(METRIC_KEYS, ppo))) == alone
-    with pytest.raises(ValueError, match="exactly the keys"):
+
+
+def test_fair_rci_takes_a_reference_set_without_the_fixed_ropes() -> None:
+    """A reference row with no paired success is left out; mpc and planned must stay."""
+    ppo = np.array([6.0, 0.100, 0.3, 7])
+    without = {k: REFERENCE[k] for k in ("elastic", "mpc", "planned")}
+    assert fair_rci(without, "ppo", ppo) == pytest.approx(float(topsis(np.vstack([TABLE[1:], ppo]))[-1]))
+    assert fair_rci(without, "ppo", ppo) != fair_rci(REFERENCE, "ppo", ppo)
+    with pytest.raises(ValueError, match="mpc and planned"):
         fair_rci({"mpc": REFERENCE["mpc"]}, "ppo", ppo)
+    with pytest.raises(ValueError, match="mpc and planned"):
+        fair_rci({**REFERENCE, "ppo": ppo}, "bc", ppo)
 
 
 def test_comparison_verdict_rules() -> None:
@@ -145,24 +162,3 @@ def test_comparison_verdict_rules() -> None:
     assert not lazy.comparable and "success rate" in lazy.reason
     worse = comparison_verdict({"success_rate": 0.99, "time_to_goal": 30.0, "rci": 0.5}, mpc)
     assert worse.comparable and not worse.more_comfortable
-
-
-def test_paired_means_use_only_seeds_every_method_succeeded() -> None:
-    def ep(seed: int, ok: bool, f: float, t: float = 10.0) -> dict:
-        return {"seed": seed, "success": ok, "F_dot_rms": f, "theta_dot_rms": 0.1, "t_over_Fmax": 0.0,
-                "n_state_changes": 4, "time_to_goal": t}
-
-    eps = {
-        "mpc": [ep(0, True, 5.0), ep(1, True, 7.0), ep(2, False, 99.0), ep(3, True, 6.0)],
-        "ppo": [ep(0, True, 4.0), ep(1, False, 1.0), ep(2, True, 3.0), ep(3, True, 8.0, 12.0)],
-    }
-    r = paired_means(eps)
-    assert r.seeds == (0, 3)
-    assert r.means["mpc"]["F_dot_rms"] == pytest.approx(5.5)
-    assert r.means["ppo"]["F_dot_rms"] == pytest.approx(6.0)
-    assert r.means["ppo"]["time_to_goal"] == pytest.approx(11.0)
-    assert r.success_rate == {"mpc": 0.75, "ppo": 0.75}
-    none = paired_means({"a": [ep(0, False, 1.0)], "b": [ep(0, True, 1.0)]})
-    assert none.seeds == () and math.isnan(none.means["a"]["F_dot_rms"])
-    with pytest.raises(ValueError, match="twice"):
-        paired_means({"a": [ep(0, True, 1.0), ep(0, True, 1.0)]})

@@ -78,8 +78,9 @@ def test_corridor_episode_succeeds_with_identification():
     assert m["success"] and m["human_collisions"] == 0 and m["robot_collisions"] == 0
     assert c.stats["identification_end_t"] > 0 and c.human_params is not None
     ps = c.planned_series()
-    assert ps["human"].shape == (len(ps["t"]), 2) and np.all(np.diff(ps["t"]) > 0)
-    assert np.all((ps["force"] >= 2.0 - 1e-6) & (ps["force"] <= 40.0 + 1e-6))
+    # one entry per control step, identification and stops included
+    assert len(ps["t"]) == c.step and np.allclose(np.diff(ps["t"]), env.unwrapped.dt)
+    assert np.all((ps["force"] >= 0.0) & (ps["force"] <= 40.0 + 1e-6))
 
 
 def test_hairpin_plans_a_stop_and_restart(tmp_path):
@@ -230,7 +231,9 @@ def test_a_plan_whose_rope_crosses_a_wall_is_cut_where_it_does():
 
 def test_the_identification_manoeuvre_ends_before_a_narrow_place():
     """corridor is straight and 1.46 m wide (0.73 m of clearance on its centre line): the
-    manoeuvre, which has no shield, runs on; asked for 0.8 m, the same corridor ends it."""
+    manoeuvre, which has no shield, runs on; asked for 0.8 m, the same corridor ends it.
+    Regression: on random_office seed 2015 a person walking the rope's line, not the path,
+    through a door right at the start hit its jamb during the manoeuvre."""
     c = _reset_on("corridor")
     c.s_h = 1.0
     assert not c._manoeuvre_ends_ahead(c.s_h + 1.4, 0.3)
@@ -310,7 +313,10 @@ def test_the_arrival_pose_by_a_wall_stands_the_robot_sideways():
 def test_a_rejected_plan_seeds_the_next_cold_start_once():
     """Stage 1 sees only the map points near its own guess; a plan the full-map check rejects
     starts the next solve (its points then include the walls it came near), but a seeded
-    plan rejected again goes back to the sight guess, so no reject feeds on itself."""
+    plan rejected again goes back to the sight guess, so no reject feeds on itself.
+    Regressions: random_office 1000002's restart was rejected call after call from the same
+    sight guess, 5 mm too near a wall it had not seen (the person stood 140 s); seeding from
+    seeded rejects kept random_office 3003 on plans that left the route."""
     from types import SimpleNamespace
 
     c = _reset_on("random_office:1000002")
@@ -375,7 +381,8 @@ def test_the_reposition_pose_follows_a_person_who_walked_on():
 
 def test_the_robot_holds_where_no_route_passes_the_person():
     """The person stands in the only door and the reposition pose is beyond it: the robot holds
-    instead of sliding round its ring towards them (random_office 3008)."""
+    instead of sliding round its ring towards them (random_office 3008: stage 2's relaxed rows
+    gave way a little each solve and the robot backed into the person standing in the door)."""
     c = _reset_on("doorway")
     m = float(c.path.point_at(0.0)[0]) - 1.0  # the canvas margin: the person starts at m + 1
     human = np.array([m + 5.1, m + 2.5])
