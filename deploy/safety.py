@@ -22,7 +22,7 @@ Clock = Callable[[], float]
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    """Hard limits; defaults follow DESIGN.md's robot limits and human F_max."""
+    """Hard limits; defaults follow docs/design.md's robot limits and human F_max."""
 
     vx_min: float = -0.5  # m/s
     vx_max: float = 0.8  # m/s

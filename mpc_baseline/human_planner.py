@@ -52,9 +52,9 @@ than one row per point). A point the current configuration violates is relaxed t
 its current distance (no closer, no instant recovery demanded); so is the
 human's committed step to k = 1, unless it truly collides (within r_h + r_obs),
 which fails the plan. The obstacle rows are soft, by at most slack_max (half the safety
-margin d_s, never the body itself) at an exact L1 penalty w_slack: a margin the horizon's
-tail cannot keep no longer makes the whole plan infeasible (IPOPT declared such problems
-locally infeasible at a few mm); the controller checks every plan on the whole map.
+margin d_s, never the body itself) at an exact L1 penalty w_slack, so a margin the horizon's
+tail cannot keep does not make the whole plan infeasible (IPOPT declares such problems
+locally infeasible over a few mm); the controller checks every plan on the whole map.
 """
 
 from __future__ import annotations
@@ -192,9 +192,9 @@ class HumanMotionPlanner:
             sigma = p.slack_max * S[:, k]
             blocks.append(ca.vertcat(dyn, dF, dphi, phith, ca.vertcat(*rows) + sigma))
             # the robot's step in its own frame (mid-step yaw) and its turn: beyond the limits a
-            # quadratic penalty, not a bound (hard rows left IPOPT no feasible point in safe
-            # stops' restarts), on a smooth max(0, x) (1 cm wide): max() itself doubled the
-            # iterations, the planner's median 24 -> 41 ms
+            # quadratic penalty, not a bound (hard rows leave IPOPT no feasible point in many
+            # safe-stop restarts), on a smooth max(0, x) (1 cm wide): max() itself has a kink
+            # that costs IPOPT iterations on every solve
             th_mid = 0.5 * (th[k] + th[k + 1])
             move = XD[k + 1] - XD[k]
             fwd = ca.cos(th_mid) * move[0] + ca.sin(th_mid) * move[1]
@@ -221,8 +221,8 @@ class HumanMotionPlanner:
         self._g = ca.Function("g", [ca.vec(W), par], [gexpr])
         self._solver = ipopt_solver("human_planner", nlp, p.ipopt)
         # a schedule without the previous plan's multipliers solves from a cold interior
-        # point: IPOPT's warm-start init with zero multipliers took 34-133 iterations where
-        # a cold start takes 11 (tests' corridor start)
+        # point: IPOPT's warm-start initialisation with zero multipliers takes several times
+        # the iterations of a cold start
         cold = dataclasses.replace(p.ipopt, warm_start=False)
         self._cold_solver = ipopt_solver("human_planner_cold", nlp, cold) if p.ipopt.warm_start else self._solver
         # the second schedule of a call: fewer iterations, so that one call stays bounded

@@ -16,8 +16,8 @@ is not asked to jump out.
 Acceleration (not in the paper's model, but the robot's command filter has it): each
 input differs from the one before (the first from the command now) by at most
 accel_max T, and the pose the robot would brake to from step M, straight at full
-deceleration, keeps clear too. Without it the 0.5 s horizon saw walls inside the
-robot's 0.3 m stopping distance too late and the robot drove into them at full speed.
+deceleration, keeps clear too. Without it the 0.5 s horizon sees walls inside the
+robot's 0.3 m stopping distance too late to stop short of them at full speed.
 Braking from the command now is always feasible.
 """
 

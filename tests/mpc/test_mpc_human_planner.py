@@ -66,7 +66,9 @@ def test_committed_step_into_box_fails_without_raising(planner):
 
 def test_a_feasible_iterate_at_the_iteration_cap_is_a_plan():
     """Iterations are capped (deterministic runs): where the cap stops IPOPT at a point that
-    keeps every row and bound, that point is the plan, if not the optimum."""
+    keeps every row and bound, that point is the plan, if not the optimum. Regression:
+    random_office 1000002's safe-stop restarts were counted infeasible call after call (their
+    stop schedule 0.1 mm off at the 40-iteration cap) and the person stood 140 s."""
     alpha, beta = SUBJECTS["H2"]
     ref = np.column_stack([0.1 + 0.3 * P.T * np.arange(P.N + 1), np.zeros(P.N + 1)])
     start = (np.zeros(2), np.array([1.3, 0.0]), 0.0, 0.0, 0, ref, corridor(), alpha, beta)
@@ -96,7 +98,9 @@ def test_robot_in_dead_end_is_infeasible(planner):
 
 def test_a_sharp_turn_is_planned_at_the_robots_pace():
     """The reference turns left at once: the paper's NLP swings the robot round at ~1.8 m/s
-    (stage 2 gives 0.68 while pulling); the reach penalty keeps its steps within the limits."""
+    (stage 2 gives 0.68 while pulling); the reach penalty keeps its steps within the limits.
+    Regression: at doors of random_office 2010 and 2013 the unpenalised plans moved the robot
+    0.6 m and 1.3 rad in one 0.2 s step; stage 2 lagged and the person walked into the jamb."""
     alpha, beta = SUBJECTS["H2"]
     ref = np.column_stack([np.r_[np.full(4, 0.3), np.full(12, 0.45)], np.r_[np.zeros(4), 0.15 * np.arange(1, 13)]])
     excess = {}
