@@ -9,7 +9,7 @@
 namespace fcd {
 
 struct PlantParams {
-  // Rope (DESIGN.md defaults).
+  // Rope (docs/design.md defaults).
   double K = 200.0;   // N/m
   double L0 = 0.8;    // m
   double c = 5.0;     // N s/m while taut
