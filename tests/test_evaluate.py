@@ -83,3 +83,14 @@ def test_bad_controllers_fail_before_any_episode(tmp_path, capsys, bad) -> None:
     out = tmp_path / "eval"
     assert evaluate.main([*bad, "--scenario", "corridor", "--episodes", "1", "--out", str(out)]) == 2
     assert "error:" in capsys.readouterr().err and not (out / "episodes.jsonl").exists()
+
+
+def test_video_replays_the_first_seeds_of_each_controller(tmp_path) -> None:
+    config = tmp_path / "short.yaml"
+    config.write_text("episode: {time_limit: 1.0}\n")
+    out = tmp_path / "eval"
+    argv = ["--controllers", "stand,baseline", "--scenario", "corridor", "--episodes", "2", "--workers", "1",
+            "--config", str(config), "--out", str(out), "--video", "1", "--video-view", "top"]
+    assert evaluate.main(argv) == 0
+    assert sorted(p.name for p in (out / "videos").iterdir()) == ["baseline__0.mp4", "stand__0.mp4"]
+    assert all(p.stat().st_size > 0 for p in (out / "videos").iterdir())
