@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -64,15 +65,37 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def check_before_episodes(args: argparse.Namespace, env_kwargs: dict[str, Any]) -> None:
+    """What would fail in the workers, raised here as a ValueError: the env config, the
+    scenario, each controller (built once) and ``--out`` (made a folder now)."""
+    from agents.registry import make_controller, parse_name
+    from guide_env.config import load_env_config
+    from guide_env.scenarios import load_scenario
+
+    load_env_config(args.config, **env_kwargs)
+    load_scenario(args.scenario, seed=args.seed)  # map, starts and goal; random_office: the first seed's office
+    for name in args.controller_list:
+        parse_name(name)
+        try:
+            make_controller(name)
+        except Exception as e:  # noqa: BLE001  (whatever the workers would meet: a missing or corrupt model)
+            raise ValueError(f"controller {name!r} cannot be built: {type(e).__name__}: {e}") from None
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"--out {args.out} is a file; name a folder (it is made if missing)")
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"--out {args.out} cannot be made a folder: {e.strerror or e}") from None
+    if not os.access(args.out, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {args.out} is not writable")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from agents.registry import parse_name
-
     out: Path = args.out
     env_kwargs: dict[str, Any] = {"scenario": args.scenario, "human": {"model": args.human}}
     try:
-        for name in args.controller_list:
-            parse_name(name)
+        check_before_episodes(args, env_kwargs)
         wanted = {name: run_settings(name, env_kwargs, args.config) for name in args.controller_list}
         if args.fresh and (out / "episodes.jsonl").exists():
             (out / "episodes.jsonl").unlink()  # its series files are overwritten as episodes finish

@@ -56,14 +56,14 @@ class Run:
     """Paths and shared settings of one training run."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        from agents.ppo import load_train_config
+        from agents.ppo.config import load_train_config
 
         self.args, self.root = args, args.out
         self.cfg = load_train_config(args.config)
         if args.n_envs:
-            self.cfg.ppo["n_envs"] = args.n_envs
+            self.cfg.ppo.n_envs = args.n_envs
         if args.timesteps:
-            self.cfg.ppo["n_timesteps"] = args.timesteps
+            self.cfg.ppo.n_timesteps = args.timesteps
         if args.workers:
             self.cfg.training.workers = args.workers
         self.demos, self.bc, self.dagger = self.root / "demos", self.root / "bc", self.root / "dagger"
@@ -110,7 +110,9 @@ def _fresh_model(run: Run):
     """A new PPO model on a single env (BC needs only the spaces) and its VecNormalize."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.ppo import build_model, make_vec_env, normalize_kwargs
+    from agents.ppo.algorithm import build_model
+    from agents.ppo.config import normalize_kwargs
+    from agents.ppo.scenario_mix import make_vec_env
 
     vn = VecNormalize(make_vec_env(run.cfg, 1), **normalize_kwargs(run.cfg))
     return build_model(run.cfg, vn), vn
@@ -122,9 +124,10 @@ def _clone(run: Run, policy, vn, demos, epochs: int, tag: str) -> dict[str, Any]
     from agents.imitation import behaviour_clone
 
     c = run.cfg
+    gamma = 0.99 if c.ppo.gamma is None else c.ppo.gamma  # SB3's default
     train, holdout = demos.split(c.bc.holdout, np.random.default_rng([c.training.seed, 1]))
     with SummaryWriter(str(run.tb / tag)) as w:
-        res = behaviour_clone(policy, train, holdout, vn.normalize_obs, c.ppo.get("gamma", 0.99), epochs,
+        res = behaviour_clone(policy, train, holdout, vn.normalize_obs, gamma, epochs,
                               c.bc.batch_size, c.bc.learning_rate, c.bc.vf_coef, c.bc.min_log_std, c.training.seed,
                               log=lambda k, v, i: w.add_scalar(k, v, i))
     return res.__dict__
@@ -132,7 +135,8 @@ def _clone(run: Run, policy, vn, demos, epochs: int, tag: str) -> dict[str, Any]
 
 def stage_bc(run: Run) -> None:
     from agents.demos import load_demos
-    from agents.ppo import save_policy, set_obs_stats
+    from agents.ppo.algorithm import set_obs_stats
+    from agents.ppo.saving import save_policy
     from guide_env.fileio import atomic_write_json
 
     if (run.bc / "model.zip").exists():
@@ -155,7 +159,8 @@ def stage_dagger(run: Run) -> None:
 
     from agents.demos import concat, load_demos, plan_jobs
     from agents.imitation import dagger_beta
-    from agents.ppo import BCRegularisedPPO, save_policy
+    from agents.ppo.algorithm import BCRegularisedPPO
+    from agents.ppo.saving import save_policy
     from guide_env.fileio import atomic_write_json
 
     c, t = run.cfg, run.cfg.training
@@ -194,20 +199,15 @@ def stage_ppo(run: Run) -> int:
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.demos import concat, load_demos
-    from agents.ppo import (
-        BCRegularisedPPO,
-        TrainingCallback,
-        build_model,
-        checkpoint_dirs,
-        make_vec_env,
-        mpc_reference,
-        normalize_kwargs,
-        save_policy,
-    )
+    from agents.ppo.algorithm import BCRegularisedPPO, build_model
+    from agents.ppo.callbacks import TrainingCallback, mpc_reference
+    from agents.ppo.config import normalize_kwargs
+    from agents.ppo.saving import checkpoint_dirs, save_policy
+    from agents.ppo.scenario_mix import make_vec_env
 
     c, args = run.cfg, run.args
     final, ckpts = run.ppo / "final", run.ppo / "checkpoints"
-    total = int(c.ppo["n_timesteps"])
+    total = c.ppo.n_timesteps
     existing = checkpoint_dirs(ckpts) + ([final] if (final / "model.zip").exists() else [])
     if existing and not args.resume:
         if (final / "model.zip").exists():
@@ -218,7 +218,7 @@ def stage_ppo(run: Run) -> int:
     if not folders and not args.from_scratch:
         raise SystemExit(f"ppo: no demonstrations in {run.demos}; run --stage demos (or use --from-scratch)")
     demos = concat(load_demos(p) for p in folders) if folders else None  # the BC term, and the MPC's level in TensorBoard
-    raw = make_vec_env(c, int(c.ppo.get("n_envs", 1)))
+    raw = make_vec_env(c, c.ppo.n_envs)
     if existing:
         last = max(existing, key=lambda p: BCRegularisedPPO.load(p / "model.zip", device="cpu").num_timesteps)
         vn = VecNormalize.load(str(last / "vecnormalize.pkl"), raw)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from guide_env.controller import ActionScale, ScenarioInfo
-from guide_env.robot import body_circles
+from guide_env.geometry import base_from_fixed_point, body_circles, wrap_trig
 
 
 class PathFollower:
@@ -42,13 +42,13 @@ class PathFollower:
             heading = math.atan2(aim[1], aim[0])
             e = np.array([math.cos(heading), math.sin(heading)])
             target = human + (self.lead + self.d_cf) * e
-            if (self.grid.clearance(body_circles(*target, heading, self.robot_cfg)) >= self.clearance).all():
+            if (self.grid.clearance(body_circles(*target, heading, self.robot_cfg.body_circle_offset)) >= self.clearance).all():
                 return target, heading
         s_anchor = self.s_human + self.lead
         anchor = self.path.point_beyond(s_anchor)
         tangent = self.path.point_beyond(s_anchor + 0.3) - anchor
         heading = math.atan2(tangent[1], tangent[0])
-        return anchor + self.d_cf * np.array([math.cos(heading), math.sin(heading)]), heading
+        return np.array(base_from_fixed_point(*anchor, heading, self.d_cf)), heading
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         x, y, yaw = (float(v) for v in observation["robot_pose"])
@@ -58,7 +58,7 @@ class PathFollower:
         err = target - np.array([x, y])
         c, s = math.cos(yaw), math.sin(yaw)
         ex, ey = c * err[0] + s * err[1], -s * err[0] + c * err[1]
-        yaw_err = math.atan2(math.sin(heading - yaw), math.cos(heading - yaw))
+        yaw_err = wrap_trig(heading - yaw)
         # Feed forward the human's velocity so the lead does not shrink while the person walks.
         ff = observation["human_velocity"].astype(float)
         command = np.array([ff[0] + self.gain * ex, ff[1] + self.gain * ey, self.yaw_gain * yaw_err, self.force])

@@ -104,8 +104,7 @@ def make_expert(name: str):
 
     ``mpc`` runs without its identification manoeuvre (prior alpha, beta): the demonstrations
     teach guidance, and the manoeuvre's actions depend on its own fit, which the observation
-    does not show. An expert asking for the reel held (``fcd_hold``) is refused: every label
-    must be an action the policy itself could take.
+    does not show.
     """
     from agents.registry import REGISTRY, make_controller, parse_name
 
@@ -125,6 +124,7 @@ def run_episode(job: Job) -> Demos:
     from gymnasium import spaces
 
     import guide_env  # noqa: F401  (registers GuideDog-v0)
+    from guide_env.controller import ControllerStepper
     from guide_env.observation import FLAT_KEYS
 
     expert, overrides = make_expert(job.expert)
@@ -137,17 +137,16 @@ def run_episode(job: Job) -> Demos:
     rng = np.random.default_rng([job.seed, 7])
     obs_l, act_l, rew_l = [], [], []
     try:
+        labeller = ControllerStepper.for_env(expert, env)  # the expert's identified human_params reach the UKF
         obs, info = env.reset(seed=job.seed)
-        expert.reset(info["scenario"])
+        labeller.reset(info["scenario"])
         if driver is not None:
             driver.reset(info["scenario"])
         full = env.unwrapped.observation_space
         space = spaces.Dict({k: full[k] for k in FLAT_KEYS})  # what the env's flat mode flattens
         while True:
             flat = np.asarray(spaces.flatten(space, {k: obs[k] for k in FLAT_KEYS}), dtype=np.float32)
-            label = np.asarray(expert.act(obs), dtype=np.float32)
-            if getattr(expert, "fcd_hold", False):
-                raise ValueError(f"expert {job.expert!r} asks to hold the reel, which no policy action can; use one that does not")
+            label = np.asarray(labeller.act(obs), dtype=np.float32)
             use_expert = driver is None or rng.random() < job.beta
             action = label if use_expert else driver.act(obs)
             obs_l.append(flat), act_l.append(label)

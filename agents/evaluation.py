@@ -16,6 +16,7 @@ from agents.results import EpisodeResult, load_series, run_settings
 from agents.summary import summary_table
 from guide_env import metrics as M
 from guide_env.config import HumanConfig
+from guide_env.controller import ControllerStepper
 from guide_env.fileio import atomic_write_json, atomic_write_text
 from guide_env.human import transition
 
@@ -28,29 +29,22 @@ def run_episode(name: str, seed: int, env_kwargs: dict[str, Any], config: str | 
     controller, overrides = make_controller(name)
     env = gym.make("GuideDog-v0", config=config, **{**env_kwargs, **overrides})
     try:
+        stepper = ControllerStepper.for_env(controller, env)
         obs, info = env.reset(seed=seed)
-        controller.reset(info["scenario"])
-        human_params = None  # the controller's identified (alpha, beta), forwarded to the UKF on change
+        stepper.reset(info["scenario"])
         while True:
-            action = controller.act(obs)
-            env.unwrapped.set_fcd_hold(getattr(controller, "fcd_hold", False) or env.unwrapped.cfg.fcd.hold)
-            if getattr(controller, "human_params", None) not in (None, human_params):
-                human_params = controller.human_params
-                env.unwrapped.set_estimator_human_params(*human_params)
-            obs, _, terminated, truncated, step_info = env.step(action)
+            obs, _, terminated, truncated, step_info = env.step(stepper.act(obs))
             if terminated or truncated:
                 break
         metrics = dict(step_info["metrics"])
-        stats = getattr(controller, "stats", {}) or {}
+        stats = stepper.stats()
         metrics["solver_failures"] = float(stats.get("solver_failures", 0))
         series = env.unwrapped.episode_log
         planned = None
-        planned_series = getattr(controller, "planned_series", None)
-        if callable(planned_series):
-            ps = planned_series()
-            if ps is not None:
-                series.update({f"planned_{k}": np.asarray(v) for k, v in ps.items()})
-                planned = planned_metrics(ps, env.unwrapped.dt, env.unwrapped.cfg.human)
+        ps = stepper.planned_series()
+        if ps is not None:
+            series.update({f"planned_{k}": np.asarray(v) for k, v in ps.items()})
+            planned = planned_metrics(ps, env.unwrapped.dt, env.unwrapped.cfg.human)
         t_id = float(stats.get("identification_end_t", 0.0) or 0.0)
         u = env.unwrapped
         phases = split_metrics(series, t_id, u.dt, u.cfg.human.F_max, u.human.steps_per_decision) if t_id > 0 else (None, None)

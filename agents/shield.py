@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from guide_env.controller import ActionScale, ScenarioInfo
+from guide_env.geometry import body_circles, body_circles_batch
 from mpc_baseline.params import RobotGeometry
 
 FRACTIONS = np.array([1.0, 0.75, 0.5, 0.25, 0.0])
@@ -25,12 +26,14 @@ FRACTIONS = np.array([1.0, 0.75, 0.5, 0.25, 0.0])
 class BrakingShield:
     """Scales (vx, vy, yaw_rate) commands down until a braking stop stays ``margin`` off walls.
 
-    ``radius`` is the MPC's robot circle (``geometry.r_d``), which covers the chassis corners.
+    ``radius`` defaults to the MPC's robot circle on this robot (``RobotGeometry.for_robot``),
+    which covers the chassis corners.
     """
 
-    def __init__(self, info: ScenarioInfo, radius: float = RobotGeometry.r_d, margin: float = 0.05,
+    def __init__(self, info: ScenarioInfo, radius: float | None = None, margin: float = 0.05,
                  escape_gain: float = 2.0) -> None:
         r = info.config.robot
+        radius = RobotGeometry().for_robot(r).r_d if radius is None else radius
         self.grid, self.dt, self.offset = info.grid, info.dt, r.body_circle_offset
         self.scale = ActionScale.from_config(info.config)
         self.needed, self.escape_gain = radius + margin, escape_gain
@@ -52,7 +55,7 @@ class BrakingShield:
         """The safe (vx, vy, yaw_rate) nearest ``command``, from ``pose`` (x, y, yaw) and the env's
         current (rate-limited) command ``current``."""
         pose, command = np.asarray(pose, float), np.asarray(command, float)[:3]
-        circles = self.grid.clearance(self._centres(np.array(complex(pose[0], pose[1])), np.exp(1j * np.array(pose[2]))))
+        circles = self.grid.clearance(body_circles(pose[0], pose[1], pose[2], self.offset))
         if circles.min() < self.needed:
             self.interventions += 1
             return self._escape(pose, command, int(np.argmin(circles)), float(circles.min()))
@@ -65,7 +68,7 @@ class BrakingShield:
     def _escape(self, pose: np.ndarray, command: np.ndarray, circle: int, clearance: float) -> np.ndarray:
         """``command`` without its approach to the wall nearest ``circle``, plus a push away from it."""
         c, s = np.cos(pose[2]), np.sin(pose[2])
-        centre = pose[:2] + (self.offset if circle == 0 else -self.offset) * np.array([c, s])
+        centre = body_circles(pose[0], pose[1], pose[2], self.offset)[circle]
         away = centre - self.grid.nearest_obstacles(centre, 1)[0]
         norm = float(np.linalg.norm(away))
         if norm < 1e-9:
@@ -86,9 +89,4 @@ class BrakingShield:
         yaw = pose[2] + np.cumsum(v[..., 2], axis=1) * self.dt
         heading = np.exp(1j * yaw)  # positions and headings as complex numbers: fewer array operations
         z = complex(pose[0], pose[1]) + np.cumsum(heading * (v[..., 0] + 1j * v[..., 1]), axis=1) * self.dt
-        return self.grid.clearance(self._centres(z, heading)).min(axis=(1, 2))
-
-    def _centres(self, z: np.ndarray, heading: np.ndarray) -> np.ndarray:
-        """Centres (..., 2, 2) of the two body circles at complex positions ``z`` with unit ``heading``."""
-        c = z[..., None] + np.array([self.offset, -self.offset]) * heading[..., None]
-        return np.stack([c.real, c.imag], axis=-1)
+        return self.grid.clearance(body_circles_batch(np.stack([z.real, z.imag], axis=-1), yaw, self.offset)).min(axis=(1, 2))

@@ -25,6 +25,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 import guide_env  # noqa: E402,F401  (registers GuideDog-v0)
 from guide_env.camera import tension_color  # noqa: E402
+from guide_env.controller import ControllerStepper  # noqa: E402
 
 PANEL_WIDTH = 320
 # A frame every this many control steps: 2 -> 10 fps at the 20 Hz control rate. A 640x480
@@ -101,7 +102,7 @@ def write_episode_video(
 
     The episode is the one ``agents.evaluation.run_episode(controller_name, seed, env_kwargs,
     config)`` runs: the same env settings (``env_kwargs`` under the controller's own overrides),
-    the same seed, the same forwarding of ``fcd_hold`` and ``human_params``. A frame is taken at
+    the same seed, the same :class:`~guide_env.controller.ControllerStepper`. A frame is taken at
     reset, every ``every`` control steps and at the last step, at ``control_hz / every`` fps.
     The file appears whole or not at all (written beside ``path``, then renamed).
     """
@@ -123,8 +124,9 @@ def write_episode_video(
     try:
         import imageio.v2 as imageio
 
+        stepper = ControllerStepper.for_env(controller, env)
         obs, info = env.reset(seed=seed)
-        controller.reset(info["scenario"])
+        stepper.reset(info["scenario"])
         scene = u.render()
         panel = ForcePanel(u.cfg.human.F_max, scene.shape[0], title=f"{controller_name}  seed {seed}  ({u.cfg.scenario})")
         ts, fs = [u.t], [u.traction.state.tension]
@@ -133,14 +135,9 @@ def write_episode_video(
         with imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=7,
                                 macro_block_size=16, ffmpeg_log_level="error") as writer:
             writer.append_data(np.concatenate([scene, panel.image(np.array(ts), np.array(fs))], axis=1))
-            human_params, step = None, 0
+            step = 0
             while True:
-                action = controller.act(obs)
-                u.set_fcd_hold(getattr(controller, "fcd_hold", False) or u.cfg.fcd.hold)
-                if getattr(controller, "human_params", None) not in (None, human_params):
-                    human_params = controller.human_params
-                    u.set_estimator_human_params(*human_params)
-                obs, _, terminated, truncated, info = env.step(action)
+                obs, _, terminated, truncated, info = env.step(stepper.act(obs))
                 step += 1
                 ts.append(u.t)
                 fs.append(info["tension"])

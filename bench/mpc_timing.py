@@ -21,6 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import guide_env  # noqa: E402,F401  (registers GuideDog-v0)
+from guide_env.controller import ControllerStepper  # noqa: E402
 from mpc_baseline.controller import MPCController  # noqa: E402
 
 TARGETS_MS = {"planner": {"median": 20.0, "p99": 100.0}, "robot": {"median": 5.0}}
@@ -42,20 +43,16 @@ def main(argv: list[str] | None = None) -> int:
     times: dict[str, list[np.ndarray]] = {"planner": [], "robot": []}
     failures, successes = 0, 0
     controller = MPCController()
+    stepper = ControllerStepper.for_env(controller, env)  # as the run loops: the UKF gets the identified law
     for k in range(args.episodes):
         obs, info = env.reset(seed=args.seed + k)
-        controller.reset(info["scenario"])
-        sent = None
+        stepper.reset(info["scenario"])
         while True:
-            action = controller.act(obs)
-            if controller.human_params is not None and controller.human_params != sent:
-                sent = controller.human_params  # as the run loops do: the UKF gets the identified law
-                env.unwrapped.set_estimator_human_params(*sent)
-            obs, _, terminated, truncated, step_info = env.step(action)
+            obs, _, terminated, truncated, step_info = env.step(stepper.act(obs))
             if terminated or truncated:
                 break
         successes += int(step_info["metrics"]["success"])
-        failures += int(controller.stats["solver_failures"])
+        failures += int(stepper.stats()["solver_failures"])
         for stage, t in controller.solve_times().items():
             times[stage].append(t)
     out: dict = {"scenario": "paper_route", "episodes": args.episodes, "successes": successes,

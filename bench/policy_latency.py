@@ -26,13 +26,10 @@ from agents.learned import MODEL_FILE, PRETRAINED, PolicyController
 def _untrained_policy(folder: Path, config: str) -> Path:
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.ppo import (
-        build_model,
-        load_train_config,
-        make_vec_env,
-        normalize_kwargs,
-        save_policy,
-    )
+    from agents.ppo.algorithm import build_model
+    from agents.ppo.config import load_train_config, normalize_kwargs
+    from agents.ppo.saving import save_policy
+    from agents.ppo.scenario_mix import make_vec_env
 
     cfg = load_train_config(config)
     vn = VecNormalize(make_vec_env(cfg, 1), **normalize_kwargs(cfg))

@@ -1,4 +1,4 @@
-# GuideDog-v0 defaults. Mirrors guide_env/config.py; gymnasium.make kwargs override any key.
+# GuideDog-v0 defaults. Mirrors guide_env/config.py, which declares each value's range; gymnasium.make kwargs override any key.
 # scenario: built-in (corridor, l_turn, doorway, paper_route, random_office[:SEED]) or a scenario YAML path
 # traction: fcd (reel force loop) | elastic (string fixed) | inelastic (stiff leash, string fixed)
 # obs_mode: dict (documented in guide_env/observation.py) | flat (robot-frame keys for MLPs)
@@ -23,6 +23,9 @@ robot:
   drive_gain: 1000.0
   yaw_torque_max: 40.0
   yaw_gain: 60.0
+  # m: the robot's one geometry (guide_env/geometry.py): the rope's fixed point d_cf behind the
+  # base centre, two body circles of radius body_circle_radius at +-body_circle_offset on the body
+  # axis (contact with the person); a planner's larger footprint is a margin on top of it
   d_cf: 0.35
   body_circle_offset: 0.18
   body_circle_radius: 0.2

@@ -1,9 +1,7 @@
 # Two-stage MPC of the paper (mpc_baseline/params.py holds the same defaults).
 # SI units, angles in radians. Every key is optional; unknown keys are errors.
-geometry:                 # shared by both stages
-  d_cf: 0.35              # fixed point of the traction device behind the robot centre
-  circle_offset: 0.18     # robot circles at +-0.18 m along the body axis
-  r_d: 0.235              # robot circle radius: covers the Laikago chassis (0.58 x 0.39 m) from +-0.18 m
+geometry:                 # shared by both stages; the robot's d_cf and body circles are env.yaml's
+  footprint_margin: 0.035 # m added to env.yaml's body_circle_radius: covers the Laikago chassis (0.58 x 0.39 m) from +-0.18 m
   r_h: 0.3                # human circle radius
   d_s: 0.1                # safety margin
   r_obs: 0.025            # obstacle point radius: half the grid resolution
@@ -74,3 +72,40 @@ identification:           # manoeuvre + fit of v = alpha F + beta
   clearance_min: 0.5      # m: so does a place this close to a wall on the person's path ahead
   lateral_gain: 1.5       # path following while identifying
   yaw_gain: 2.0
+# The controller's parts (mpc_baseline/loop_params.py holds the same defaults)
+route:                    # the reference path and the map points (Route, MapPoints)
+  replan_deviation: 0.5   # m: a person this far from the path gets a new one ...
+  replan_interval: 2.0    # s ... at most once per this long
+  route_width: 1.0        # m: plans and reposition poses keep the robot this near the path ...
+  route_free_near_goal: 3.0  # m ... while more than this of it is left
+  plan_obstacle_radius: 5.0  # m: map points this near the person or robot go to stage 1 ...
+  robot_obstacle_radius: 1.5  # m ... this near the robot to stage 2
+  human_clearance: 0.05   # m beyond r_h + r_d stage 2 keeps from the estimated person
+guidance:                 # stage 1 at 5 Hz, stage 2 tracking its plan (Guidance)
+  plan_every: 4           # control steps per stage-1 plan (20 Hz / 4 = 5 Hz)
+  ref_force: 22.0         # N: the reference path's speed is alpha*ref_force + beta ...
+  ref_speed: [0.25, 0.7]  # m/s ... clipped to this range
+  goal_extension: 0.3     # m the reference continues past the path's end
+  max_planner_failures: 3 # failed plans in a row before the safe stop
+  max_robot_failures: 3   # failed stage-2 solves in a row before the safe stop
+  force_continuity: 3.0   # N: plans start from the commanded force while the load cell is this close
+  reel_margin: 0.03       # m the planned rope lengths keep from the reel's travel limits
+  fixed_rope_w_l: 1.0     # 1/N^2: w_l with a fixed string (elastic, inelastic), ties K dl to dF
+  min_valid_plan: 1.2     # s of a plan that must keep clear of the whole map for it to be taken
+safe_stop:                # force eased down, robot repositioned (SafeStop, SightPose)
+  stop_force_rate: 30.0   # N/s the force drops at (over delta_F: a walking person stops at once) ...
+  stop_force: 4.0         # N ... to this, below F_th: the person stands, the rope stays taut
+  reposition_speed: 0.3   # m/s ...
+  reposition_yaw_rate: 0.6  # rad/s ... of the repositioning
+  sight_lead: 2.0         # m: the sight pose pulls towards the farthest path point this near that the person can walk to straight
+  sight_room: 0.1         # m of clearance beyond r_d + d_s that takes the first sight pose in preference order
+  reposition_tolerance: 0.12  # m (and rad / 2) from the pose before plans resume ...
+  reposition_timeout: 4.0 # s ... or after this long repositioning (plus a route's time)
+  retarget_distance: 0.2  # m the person may move before the pose is chosen anew
+shield:                   # a walking person heading into a wall is stopped at once (Shield)
+  horizon: 0.5            # s of their estimated track checked (reaction delay plus a 0.2 s step)
+  margin: 0.03            # m beyond r_h that track must keep from the map
+arrival:                  # the straight pull to a goal by a wall (Arrival)
+  radius: 1.0             # m: a standing person this near the goal ...
+  force: 10.0             # N ... is pulled at this (over F_th) ...
+  rope: 0.8               # m ... while the straight walk reaches the goal before the rope is this short

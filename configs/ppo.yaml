@@ -36,7 +36,7 @@ training:
   workers: 2
 
 demos:
-  expert: mpc                     # the MPC without its reel-holding identification manoeuvre
+  expert: mpc                     # the MPC without its identification manoeuvre
   episodes: 100
   episodes_per_shard: 1
   scenarios: [corridor, l_turn, doorway, random_office]  # offices: new maps each seed (~25 MPC steps/s)

@@ -35,8 +35,6 @@ class FcdLink(Protocol):
 
     def set_force(self, newtons: float) -> None: ...
 
-    def hold(self, on: bool) -> None: ...  # lock the reel (identification) or resume the force loop
-
     def reading(self) -> FcdReading | None: ...
 
     def after_step(self) -> None: ...  # the sim has advanced one tick
@@ -127,9 +125,6 @@ class DriverFcd:
     def set_force(self, newtons: float) -> None:
         self.driver.set_force(min(max(newtons, 0.0), FORCE_SET_MAX_N), wait=False)
 
-    def hold(self, on: bool) -> None:
-        self.driver.hold(on, wait=False)
-
     def reading(self) -> FcdReading | None:
         return _reading(self.driver.telemetry, self.age)
 
@@ -163,9 +158,6 @@ class SimFcd:
             raise ValueError(f"force setpoint {newtons!r} N is not finite")
         self.robot.force_command = min(max(newtons, 0.0), FORCE_SET_MAX_N)
         self.state = State.ACTIVE
-
-    def hold(self, on: bool) -> None:
-        self.robot.env.set_fcd_hold(on)
 
     def reading(self) -> FcdReading | None:
         st = self.robot.env.traction.state

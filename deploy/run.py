@@ -39,9 +39,13 @@ from deploy.robots import ROBOTS, Robot, make_robot
 from deploy.robots.sim import SimConfig, SimRobot
 from deploy.safety import SafeCommand, SafetyLimits, SafetySupervisor, install_signal_handlers
 from deploy.sensors import Measurements, MissingPerception, Perception, SensorAdapter, SimPerception
-from guide_env.config import EnvConfig
-from guide_env.controller import ActionScale, ScenarioInfo
+from guide_env.config import EnvConfig, load_env_config
+from guide_env.controller import ActionScale, ControllerStepper, ScenarioInfo
+from guide_env.geometry import base_from_fixed_point, body_circles
+from guide_env.maps import MapError
 from guide_env.observation import ObservationBuilder
+from guide_env.planning import PlannerParams, plan_reference_path
+from guide_env.scenarios import load_scenario
 
 LOG_VERSION = 1
 OPERATOR_STOPS = ("SIGINT", "SIGTERM")
@@ -175,6 +179,32 @@ def _fcd_fault(fcd_state: str | None, faults: str) -> str | None:
     return f"FCD is {fcd_state}" + (f" ({faults})" if faults else "") + ": it must stay ARMED or ACTIVE while running"
 
 
+def scenario_start(sim: SimConfig) -> tuple[ScenarioInfo, tuple[float, float, float]]:
+    """The scenario a controller is told and the robot's start pose, as ``GuideEnv.reset`` sets
+    them up on ``sim.seed`` (map, reference path, start), without a PyBullet world."""
+    cfg = load_env_config(sim.env_config, **{**sim.overrides, "scenario": sim.scenario})
+    scenario = load_scenario(sim.scenario, seed=sim.seed)
+    p, r = cfg.planner, cfg.robot
+    params = PlannerParams(
+        step_length=p.step_length, heading_increment=math.radians(p.heading_increment_deg),
+        max_dtheta=math.radians(p.max_dtheta_deg), human_radius=cfg.human.radius, safety_margin=p.safety_margin,
+        d_cf=r.d_cf, robot_circle_radius=r.body_circle_radius, robot_circle_offset=r.body_circle_offset,
+    )
+    path = plan_reference_path(scenario.grid, scenario.human_start, scenario.goal, params)
+    info = ScenarioInfo(scenario.name, scenario.grid, np.array(scenario.goal), path, cfg, 1.0 / cfg.rates.control_hz)
+    if scenario.robot_start is not None:
+        return info, tuple(scenario.robot_start)
+    for extra in (0.0, -0.2, 0.2, -0.3):  # the env's tries: a rope length ahead of the person on the path
+        s = cfg.episode.initial_rope_length + extra
+        fx, fy = path.point_at(s)
+        ahead = np.array(path.point_at(s + 0.3)) - np.array([fx, fy])
+        yaw = math.atan2(ahead[1], ahead[0])
+        x, y = base_from_fixed_point(fx, fy, yaw, r.d_cf)
+        if (scenario.grid.clearance(body_circles(x, y, yaw, r.body_circle_offset)) >= r.body_circle_radius).all():
+            return info, (x, y, yaw)
+    raise MapError(f"scenario {scenario.name}: no collision-free robot start ahead of the human; give robot_start")
+
+
 @dataclass
 class _Rig:
     """Everything one run drives; built by ``_build``, torn down by its ExitStack."""
@@ -198,11 +228,8 @@ def _build(cfg: RunConfig, overrides: dict[str, Any], clock: LoopClock, percepti
         info, origin = sim.info, sim.odometry_origin
         perception = SimPerception(sim)
     else:
-        # The scenario (map, reference path, start pose) as the sim would place it; the robot
-        # must be put at that start pose, facing its yaw.
-        scout = SimRobot(sim_config)
-        info, origin = scout.info, scout.env.robot.pose()
-        scout.close()
+        # The robot must be put at the start pose the sim would place it at, facing its yaw.
+        info, origin = scenario_start(sim_config)
         if perception is None:
             perception = MissingPerception(cfg.robot)
         robot = make_robot(cfg.robot, clock=clock.now, **cfg.robot_options)
@@ -260,11 +287,13 @@ def run(cfg: RunConfig, perception: Perception | None = None) -> dict[str, Any]:
         end: dict[str, Any] = {"reason": "", "success": False}
         wall0 = time.monotonic()
         try:
+            builder = ObservationBuilder(env_cfg, rig.info)
+            stepper = ControllerStepper(controller, builder.set_human_params)  # identified (alpha, beta): the UKF's walking model
             # Controllers may build solvers in reset (the MPC's take ~1 s): do it before arming the
             # FCD, whose 200 ms watchdog would otherwise trip.
-            controller.reset(rig.info)
+            stepper.reset(rig.info)
             rig.fcd.start()
-            end = _loop(cfg, rig, controller, supervisor, log, starts, period)
+            end = _loop(cfg, rig, stepper, builder, supervisor, log, starts, period)
         except Exception as exc:  # noqa: BLE001  (any failure: stop safely, then report it)
             traceback.print_exc()
             end = {"reason": f"exception: {type(exc).__name__}: {exc}", "success": False}
@@ -281,18 +310,15 @@ def run(cfg: RunConfig, perception: Perception | None = None) -> dict[str, Any]:
 
 
 def _loop(
-    cfg: RunConfig, rig: _Rig, controller: Any, supervisor: SafetySupervisor, log: JsonlLog,
-    starts: list[float], period: float,
+    cfg: RunConfig, rig: _Rig, stepper: ControllerStepper, builder: ObservationBuilder, supervisor: SafetySupervisor,
+    log: JsonlLog, starts: list[float], period: float,
 ) -> dict[str, Any]:
     info = rig.info
     env_cfg: EnvConfig = info.config
     scale = ActionScale.from_config(env_cfg)
-    builder = ObservationBuilder(env_cfg, info)
     max_time = cfg.max_time_s if cfg.max_time_s is not None else env_cfg.episode.time_limit
     goal = np.asarray(info.goal, dtype=float)
     applied = np.zeros(4)
-    holding = False
-    human_params = None
     deadline = time.monotonic()
     k = 0
     while True:
@@ -311,18 +337,11 @@ def _loop(
         acted: dict[str, np.ndarray] = {}
 
         def act() -> np.ndarray:
-            acted["action"] = np.asarray(controller.act(obs), dtype=float)
+            acted["action"] = np.asarray(stepper.act(obs), dtype=float)
             acted["command"] = scale.to_command(acted["action"])
             return acted["command"]
 
         cmd = supervisor.guarded(act, m.fcd_age_s, m.loc_age_s)
-        if getattr(controller, "human_params", None) not in (None, human_params):
-            human_params = controller.human_params  # identified (alpha, beta): the UKF's walking model
-            builder.set_human_params(*human_params)
-        hold = bool(getattr(controller, "fcd_hold", False))
-        if hold != holding and not cmd.stop:
-            rig.fcd.hold(hold)  # the controller asks for the reel locked (identification)
-            holding = hold
         _apply(rig, cmd)
         applied = np.array([cmd.vx, cmd.vy, cmd.yaw_rate, cmd.force])
         t = k * info.dt

@@ -23,6 +23,7 @@ import numpy as np
 
 from deploy.robots.base import Clock, Robot, RobotState
 from guide_env.config import EnvConfig
+from guide_env.geometry import wrap_float
 from guide_env.observation import ObservationBuilder
 
 
@@ -151,5 +152,5 @@ class SensorAdapter:
     def _to_map(self, state: RobotState) -> tuple[float, float, float]:
         x0, y0, yaw0 = self.origin
         c, s = math.cos(yaw0), math.sin(yaw0)
-        yaw = math.remainder(yaw0 + state.yaw, math.tau)
+        yaw = wrap_float(yaw0 + state.yaw)
         return x0 + c * state.x - s * state.y, y0 + s * state.x + c * state.y, yaw

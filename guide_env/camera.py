@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
-from guide_env.robot import fixed_point
+from guide_env.geometry import fixed_point, wrap_trig
 
 WIDTH, HEIGHT = 640, 480
 CHASE_FOV_DEG = 50.0
@@ -159,7 +159,7 @@ class SceneCamera:
             self._az, self._target = az, target
         else:
             k = 1.0 - math.exp(-(self.env.t - self._t) / CHASE_LAG)
-            self._az += k * math.atan2(math.sin(az - self._az), math.cos(az - self._az))
+            self._az += k * wrap_trig(az - self._az)
             self._target = self._target + k * (target - self._target)
         self._t = self.env.t
         el = math.radians(CHASE_ELEVATION_DEG)

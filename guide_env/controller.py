@@ -1,13 +1,17 @@
-"""The one controller protocol, and the map between physical commands and normalised actions.
+"""The one controller protocol, the helper that steps a controller, and the action scaling.
 
 Every controller (MPC, PPO, baselines) sees only what a real robot has: the scenario (map,
 goal, reference path, the robot's documented limits) at reset and the observation at each step.
+Every run loop (evaluation, deployment, demonstrations, videos, benchmarks) steps it through
+:class:`ControllerStepper`, which forwards what the controller offers.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from types import MappingProxyType
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -27,15 +31,65 @@ class ScenarioInfo:
     dt: float
 
 
-@runtime_checkable
 class Controller(Protocol):
-    """``reset`` once per episode, then ``act`` once per control step with the Dict observation."""
+    """``reset`` once per episode, then ``act`` once per control step with the Dict observation.
+
+    ``name``, ``reset`` and ``act`` are required. ``human_params``, ``stats`` and
+    ``planned_series`` are optional: a controller without them is read with the defaults
+    below (a subclass of this protocol inherits them), by :class:`ControllerStepper` only.
+    """
 
     name: str
+    #: The person's identified (alpha, beta) once known, else None: the UKF's walking model.
+    human_params: tuple[float, float] | None = None
+    #: Counters of the episode so far; the evaluation keeps the numeric ones with its results.
+    stats: Mapping[str, Any] = MappingProxyType({})
 
     def reset(self, info: ScenarioInfo) -> None: ...
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray: ...
+
+    def planned_series(self) -> dict[str, np.ndarray] | None:
+        """The planned row's series of the episode so far (``t``, ``force``, ``direction``), or None."""
+        return None
+
+
+class ControllerStepper:
+    """Steps a controller and forwards what it offers to the run loop.
+
+    ``act`` runs ``controller.act`` and then, when the controller's ``human_params`` differ
+    from the last forwarded ones, calls ``set_human_params(alpha, beta)`` (the run loop's UKF).
+    ``stats`` and ``planned_series`` read the controller's, or the protocol's defaults.
+    """
+
+    def __init__(self, controller: Controller, set_human_params: Callable[[float, float], None]) -> None:
+        self.controller = controller
+        self.set_human_params = set_human_params
+        self.human_params: tuple[float, float] | None = None  # the last forwarded
+
+    @classmethod
+    def for_env(cls, controller: Controller, env: Any) -> ControllerStepper:
+        """A stepper forwarding to a GuideEnv's UKF (``env`` may be wrapped)."""
+        return cls(controller, env.unwrapped.set_estimator_human_params)
+
+    def reset(self, info: ScenarioInfo) -> None:
+        self.human_params = None
+        self.controller.reset(info)
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        action = self.controller.act(observation)
+        offered = getattr(self.controller, "human_params", None)
+        if offered is not None and offered != self.human_params:
+            self.human_params = offered
+            self.set_human_params(*offered)
+        return action
+
+    def stats(self) -> dict[str, Any]:
+        return dict(getattr(self.controller, "stats", None) or {})
+
+    def planned_series(self) -> dict[str, np.ndarray] | None:
+        planned = getattr(self.controller, "planned_series", None)
+        return planned() if callable(planned) else None
 
 
 @dataclass(frozen=True)

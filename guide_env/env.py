@@ -21,11 +21,17 @@ from gymnasium import spaces
 from guide_env import metrics as M
 from guide_env.config import EnvConfig, load_env_config
 from guide_env.controller import ActionScale, ScenarioInfo
+from guide_env.geometry import (
+    base_from_fixed_point,
+    body_circles,
+    fixed_point,
+    wrap_trig,
+)
 from guide_env.human import HumanModel, HumanParams
 from guide_env.maps import MapError
 from guide_env.observation import FLAT_KEYS, ObservationBuilder, observation_space
 from guide_env.planning import PlannerParams, plan_reference_path
-from guide_env.robot import KinematicLaikago, body_circles, fixed_point
+from guide_env.robot import KinematicLaikago
 from guide_env.scenarios import Scenario, load_scenario
 from guide_env.sensors import Lidar, LoadCell, detect_human, localize
 from guide_env.traction import Traction, rope_forces
@@ -93,8 +99,8 @@ class GuideEnv(gym.Env):
             fx, fy = path.point_at(s)
             ahead = np.array(path.point_at(s + 0.3)) - np.array([fx, fy])
             yaw = math.atan2(ahead[1], ahead[0])
-            x, y = fx + rc.d_cf * math.cos(yaw), fy + rc.d_cf * math.sin(yaw)
-            circles = body_circles(x, y, yaw, rc)
+            x, y = base_from_fixed_point(fx, fy, yaw, rc.d_cf)
+            circles = body_circles(x, y, yaw, rc.body_circle_offset)
             if (scenario.grid.clearance(circles) >= rc.body_circle_radius).all():
                 return x, y, yaw
         raise MapError(f"scenario {scenario.name}: no collision-free robot start ahead of the human; give robot_start")
@@ -200,17 +206,6 @@ class GuideEnv(gym.Env):
         self.robot.command = self.command[:3]
         self.traction.command = float(self.command[3])
 
-    def set_fcd_hold(self, hold: bool) -> None:
-        """Lock (True) or release the reel, as the FCD's HOLD command does on the robot.
-
-        Controllers ask for it through a ``fcd_hold`` attribute, which the run loops forward;
-        the paper identifies the person with the reel held; the MPC here identifies with the
-        force loop on and does not ask for it.
-        """
-        self.traction.hold = bool(hold)
-        if hold:
-            self.traction.state.reel_speed = 0.0
-
     def set_estimator_human_params(self, alpha: float, beta: float) -> None:
         """Give the UKF's walking model identified alpha, beta (a controller's ``human_params``)."""
         self.observer.set_human_params(alpha, beta)
@@ -235,8 +230,7 @@ class GuideEnv(gym.Env):
             pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
             lin, ang = pb.getBaseVelocity(body, physicsClientId=c)
             yaw = _yaw(orn)
-            cy, sy = math.cos(yaw), math.sin(yaw)
-            fx, fy = pos[0] - d_cf * cy, pos[1] - d_cf * sy
+            fx, fy = fixed_point(pos[0], pos[1], yaw, d_cf)
             dist = math.hypot(hx - fx, hy - fy)
             tension = self.traction.substep(dist, (dist - prev_d) / dt, self.load_cell)
             prev_d = dist
@@ -260,7 +254,7 @@ class GuideEnv(gym.Env):
         c = self.client
         robot_hit, human_hit = self._touches_wall(self.robot.body), self._touches_wall(self.human_body)
         x, y, yaw = self.robot.pose()
-        gap = np.linalg.norm(body_circles(x, y, yaw, self.cfg.robot) - self.human_xy, axis=1).min()
+        gap = np.linalg.norm(body_circles(x, y, yaw, self.cfg.robot.body_circle_offset) - self.human_xy, axis=1).min()
         human_hit = human_hit or gap < self.cfg.human.radius + self.cfg.robot.body_circle_radius
         rope = not self.scenario.grid.segment_is_free(self._fixed_point(), self.human_xy)
         for key, hit in (("human_collisions", human_hit), ("robot_collisions", robot_hit), ("rope_contacts", rope)):
@@ -335,7 +329,7 @@ class GuideEnv(gym.Env):
         if np.linalg.norm(step) < MIN_HUMAN_STEP:
             return 0.0
         heading = math.atan2(step[1], step[0])
-        d = math.atan2(math.sin(heading - self._heading), math.cos(heading - self._heading))
+        d = wrap_trig(heading - self._heading)
         self._heading = heading
         # Spread over the ticks of the step so the per-tick cost integrates to the metric.
         return d / self.cfg.human.step_T

@@ -54,18 +54,10 @@ import numpy as np
 from filterpy.kalman import JulierSigmaPoints
 from scipy.stats import chi2
 
+from guide_env.geometry import wrap_angle, wrap_float
+
 STATE_DIM = 7
 _THETA = 4  # index of the robot yaw in the state
-
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def _wrap(a: float) -> float:
-    """wrap_angle for a float, without numpy's per-call overhead."""
-    return (a + math.pi) % math.tau - math.pi
 
 
 @dataclass
@@ -211,7 +203,7 @@ class HumanRobotUKF:
             raise ValueError(f"x0 must be 5 or 7 finite numbers, got {x0!r}")
         x = np.zeros(STATE_DIM)
         x[: x0.size] = x0
-        x[_THETA] = _wrap(float(x[_THETA]))
+        x[_THETA] = wrap_float(float(x[_THETA]))
         P = self.default_P0() if P0 is None else np.asarray(P0, dtype=float)
         if P.shape != (STATE_DIM, STATE_DIM) or not np.all(np.isfinite(P)):
             raise ValueError(f"P0 must be a finite {STATE_DIM}x{STATE_DIM} matrix, got shape {P.shape}")
@@ -331,14 +323,14 @@ class HumanRobotUKF:
             rb = np.asarray(range_bearing, dtype=float).ravel()
             if rb.shape != (2,) or not np.all(np.isfinite(rb)) or rb[0] <= 0.0:
                 raise ValueError(f"range_bearing must be (l > 0, phi) finite, got {range_bearing!r}")
-            rb[1] = _wrap(float(rb[1]))
+            rb[1] = wrap_float(float(rb[1]))
             parts.append(rb)
             noise += [p.sigma_l**2, p.sigma_phi**2]
         if pose is not None:
             ps = np.asarray(pose, dtype=float).ravel()
             if ps.shape != (3,) or not np.all(np.isfinite(ps)):
                 raise ValueError(f"pose must be 3 finite numbers (xd, yd, theta), got {pose!r}")
-            ps[2] = _wrap(float(ps[2]))
+            ps[2] = wrap_float(float(ps[2]))
             parts.append(ps)
             noise += [p.sigma_pos**2, p.sigma_pos**2, p.sigma_yaw**2]
         if not parts:
@@ -357,9 +349,9 @@ class HumanRobotUKF:
         K = np.linalg.solve(S, Pxz.T).T  # K S = Pxz, S symmetric
         y = z - zp
         for i in z_angles:
-            y[i] = _wrap(float(y[i]))
+            y[i] = wrap_float(float(y[i]))
         x = self._x + K @ y
-        x[_THETA] = _wrap(float(x[_THETA]))
+        x[_THETA] = wrap_float(float(x[_THETA]))
         self._x = x
         P = self._P - K @ (S @ K.T)
         self._P = 0.5 * (P + P.T)

@@ -18,6 +18,7 @@ from PIL import Image
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from guide_env.config import ConfigError, build, param, positive, read_yaml
 from guide_env.fileio import atomic_write
 
 
@@ -131,33 +132,43 @@ class OccupancyGrid:
         return bool(labels[ca[1], ca[0]] == labels[cb[1], cb[0]])
 
 
+def _origin_problem(origin: list[float]) -> str | None:
+    if len(origin) not in (2, 3):
+        return "must be [x, y, yaw]"
+    if len(origin) == 3 and abs(origin[2]) > 1e-9:
+        return "must have yaw 0 (a rotated origin is not supported)"
+    return None
+
+
+@dataclass(frozen=True)
+class MapFile:
+    """The keys of a ROS map_server map YAML (thresholds are occupancy probabilities)."""
+
+    image: str
+    resolution: float = positive()  # m per cell
+    origin: list[float] = param(check=_origin_problem)  # m, m, rad: the world pose of the bottom-left cell
+    negate: int = param(0, choices=(0, 1))
+    occupied_thresh: float = param(0.65, ge=0, le=1)
+    free_thresh: float = param(0.196, ge=0, le=1)
+    mode: str = param("trinary", choices=("trinary", "scale"))
+
+    def __post_init__(self) -> None:
+        if not self.free_thresh < self.occupied_thresh:
+            raise ConfigError(f"free_thresh: must be < occupied_thresh ({self.occupied_thresh:g}), got {self.free_thresh!r}")
+
+
 def load_map(yaml_path: str | os.PathLike) -> OccupancyGrid:
     """Load a ROS map_server map (YAML + image), honouring its thresholds and ``negate``."""
     path = Path(yaml_path)
     try:
-        meta = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise MapError(f"map file not found: {path}") from None
-    except yaml.YAMLError as e:
-        raise MapError(f"map file {path} is not valid YAML: {e}") from None
-    if not isinstance(meta, dict):
-        raise MapError(f"map file {path} must be a YAML mapping with image, resolution, origin")
-    missing = {"image", "resolution", "origin"} - meta.keys()
-    if missing:
-        raise MapError(f"map file {path} lacks required keys: {sorted(missing)}")
-    mode = meta.get("mode", "trinary")
-    if mode not in ("trinary", "scale"):
-        raise MapError(f"map file {path}: mode {mode!r} is not supported (use trinary or scale)")
-    origin = meta["origin"]
-    if not (isinstance(origin, list) and len(origin) in (2, 3)):
-        raise MapError(f"map file {path}: origin must be [x, y, yaw], got {origin!r}")
-    if len(origin) == 3 and abs(float(origin[2])) > 1e-9:
-        raise MapError(f"map file {path}: a rotated origin (yaw {origin[2]}) is not supported")
-    occ_th = float(meta.get("occupied_thresh", 0.65))
-    free_th = float(meta.get("free_thresh", 0.196))
-    if not 0.0 <= free_th < occ_th <= 1.0:
-        raise MapError(f"map file {path}: need 0 <= free_thresh < occupied_thresh <= 1")
-    image_path = path.parent / str(meta["image"])
+        data = read_yaml(path, what="map file")
+    except ConfigError as e:
+        raise MapError(str(e)) from None
+    try:
+        meta = build(MapFile, data)
+    except ConfigError as e:
+        raise MapError(f"map file {path}: {e}") from None
+    image_path = path.parent / meta.image
     try:
         img = Image.open(image_path)
         img.load()
@@ -167,13 +178,13 @@ def load_map(yaml_path: str | os.PathLike) -> OccupancyGrid:
         raise MapError(f"map image {image_path} cannot be read: {e}") from None
     pixels = np.asarray(img.convert("L"), dtype=float)
     # map_server: p = (255 - value) / 255 is the occupancy probability, unless negated.
-    p = pixels / 255.0 if int(meta.get("negate", 0)) else (255.0 - pixels) / 255.0
+    p = pixels / 255.0 if meta.negate else (255.0 - pixels) / 255.0
     p = p[::-1]  # image row 0 is the top of the map
     return OccupancyGrid(
-        free=p < free_th,
-        occupied=p > occ_th,
-        resolution=float(meta["resolution"]),
-        origin=(float(origin[0]), float(origin[1])),
+        free=p < meta.free_thresh,
+        occupied=p > meta.occupied_thresh,
+        resolution=meta.resolution,
+        origin=(meta.origin[0], meta.origin[1]),
     )
 
 

@@ -43,6 +43,7 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
+from guide_env.geometry import body_circles_batch, segment_projections, wrap_angle, wrap_float
 from guide_env.maps import OccupancyGrid
 
 _GEODESIC_OVERESTIMATE = 1.03  # bound on how much the distance graph overestimates (see _grid_distance)
@@ -168,7 +169,7 @@ class ReferencePath:
         p = np.asarray(xy, dtype=float).reshape(-1, 2)
         if len(self.points) == 1:
             return np.linalg.norm(p - self.points[0, :2], axis=1)
-        _, d2 = _segment_projections(p, self.points[:-1, :2], self.points[1:, :2])
+        _, d2 = segment_projections(p, self.points[:-1, :2], self.points[1:, :2])
         return np.sqrt(d2.min(axis=1))
 
     def project(self, xy: np.ndarray, hint_s: float | None = None, window: float = 2.0) -> float:
@@ -187,18 +188,9 @@ class ReferencePath:
             keep = (s1 >= hint_s - window) & (s0 <= hint_s + window)
             if keep.any():
                 a, b, s0, s1 = a[keep], b[keep], s0[keep], s1[keep]
-        t, d2 = _segment_projections(p[None], a, b)
+        t, d2 = segment_projections(p[None], a, b)
         i = int(np.argmin(d2[0]))
         return float(s0[i] + t[0, i] * (s1[i] - s0[i]))
-
-
-def _segment_projections(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For points p (n, 2) and segments a-b (m, 2 each): the clamped fraction t (n, m) of each
-    point's nearest point along each segment and the squared distance (n, m) to it."""
-    ab = b - a
-    den = np.maximum((ab * ab).sum(axis=1), 1e-18)
-    t = np.clip(((p[:, None] - a) * ab).sum(axis=2) / den, 0.0, 1.0)
-    return t, ((a + t[..., None] * ab - p[:, None]) ** 2).sum(axis=2)
 
 
 class _Lattice:
@@ -259,8 +251,8 @@ class _Lattice:
             yaw = ang[:, None] + self.cfg_yaw  # (K, C)
             axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)  # (K, C, 2)
             centre = child + self.cfg_l[:, None] * ec + p.d_cf * axis
-            arm = p.robot_circle_offset * axis
-            parts.append(np.concatenate([centre + arm, centre - arm], axis=1))  # (K, 2C, 2)
+            circles = body_circles_batch(centre, yaw, p.robot_circle_offset)  # (K, C, 2, 2)
+            parts.append(np.concatenate([circles[..., 0, :], circles[..., 1, :]], axis=1))  # (K, 2C, 2)
             spacing = max(0.5 * res, p.rope_margin)
             self.rope_d = np.arange(0.0, self.cfg_l.max() + spacing, spacing)
             parts.append(child + self.rope_d[:, None] * ec)
@@ -292,8 +284,8 @@ class _Lattice:
         c0, c1 = pose(th0), step + pose(th1)  # (K, m, C, 1, 2)
         centre = c0 + t[..., None] * (c1 - c0)
         yaw = th0 + yaw_off + t * dth
-        arm = p.robot_circle_offset * np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
-        self.motion_local = np.concatenate([centre + arm, centre - arm], axis=-2) / res
+        circles = body_circles_batch(centre, yaw, p.robot_circle_offset)  # (K, m, C, n, 2, 2)
+        self.motion_local = np.concatenate([circles[..., 0, :], circles[..., 1, :]], axis=-2) / res
 
     def lookup(self, pts: np.ndarray) -> np.ndarray:
         """Clearance at points in padded-grid cell units (always >= 0 here, so truncation floors)."""
@@ -415,18 +407,41 @@ def _static_ok(lat: _Lattice, off: np.ndarray, u: np.ndarray, kcs: np.ndarray) -
     return human[:, None] & circ[:, :nc] & circ[:, nc:] & (lat.cfg_l[None, :] < free[:, None])
 
 
-def _successors(lat: _Lattice, off: np.ndarray, motion: np.ndarray | None, robot_off: np.ndarray,
-                robot_yaw: np.ndarray, steps: np.ndarray, u: np.ndarray, k: int, kcs: np.ndarray,
-                parent_cfg: int | None) -> list[tuple[int, int]]:
-    """(child heading, robot configuration) of each feasible step from cell u, heading k.
+@dataclass(frozen=True)
+class _Frame:
+    """The lattice turned to one search's start heading (padded-grid cell units): what
+    `_successors` reads at every expansion."""
 
-    ``kcs`` are the candidate child headings (``(k + turns) % K``, except at the start, where
-    ``parent_cfg`` is None and no previous robot pose exists). A step keeps the parent's
-    configuration where it can (its motion samples are precomputed); elsewhere the motion test
-    runs, per expansion, for the first statically feasible configuration of each heading in
-    preference order, then for every remaining one where that failed.
+    lat: _Lattice
+    off: np.ndarray  # static samples of each heading's step (`_static_ok`)
+    motion: np.ndarray | None  # (K, turns, C, samples, 2) circles along a step that keeps its configuration; None: no robot check
+    robot_off: np.ndarray  # (K, C, 2) robot centre from the human, per heading and configuration
+    robot_yaw: np.ndarray  # (K, C) robot yaw (rad)
+    steps: np.ndarray  # (K, 2) the human's step per heading
+
+
+@dataclass(frozen=True)
+class _Expansion:
+    """One node being expanded."""
+
+    u: np.ndarray  # (2,) its cell position
+    k: int  # its heading index
+    kcs: np.ndarray  # the candidate child headings
+    parent_cfg: int | None  # its robot configuration; None at the start (no previous robot pose)
+
+
+def _successors(frame: _Frame, node: _Expansion) -> list[tuple[int, int]]:
+    """(child heading, robot configuration) of each feasible step from the node.
+
+    ``node.kcs`` are the candidate child headings (``(k + turns) % K``, except at the start,
+    where ``parent_cfg`` is None). A step keeps the parent's configuration where it can (its
+    motion samples are precomputed); elsewhere the motion test runs, per expansion, for the
+    first statically feasible configuration of each heading in preference order, then for every
+    remaining one where that failed.
     """
-    ok = _static_ok(lat, off, u, kcs)
+    lat, motion, robot_off, robot_yaw = frame.lat, frame.motion, frame.robot_off, frame.robot_yaw
+    u, k, kcs, parent_cfg = node.u, node.k, node.kcs, node.parent_cfg
+    ok = _static_ok(lat, frame.off, u, kcs)
     if parent_cfg is None or motion is None:
         return [(int(kcs[d]), int(np.argmax(ok[d]))) for d in np.flatnonzero(ok.any(axis=1))]
     keep = ok[:, parent_cfg] & (lat.lookup(u + motion[k, :, parent_cfg]) >= lat.p.robot_clearance).all(axis=1)
@@ -444,8 +459,8 @@ def _successors(lat: _Lattice, off: np.ndarray, motion: np.ndarray | None, robot
             break
         cand = np.column_stack([live, np.argmax(ok[live], axis=1)]) if first else np.argwhere(ok)
         kc = kcs[cand[:, 0]]
-        c1 = u + steps[kc] + robot_off[kc, cand[:, 1]]
-        dyaw = (robot_yaw[kc, cand[:, 1]] - yaw0 + np.pi) % (2 * np.pi) - np.pi
+        c1 = u + frame.steps[kc] + robot_off[kc, cand[:, 1]]
+        dyaw = wrap_angle(robot_yaw[kc, cand[:, 1]] - yaw0)
         n = int(math.ceil(float(np.max(np.hypot(*(c1 - c0).T) + arm * np.abs(dyaw)))))
         t = (np.arange(1, n + 1) / (n + 1))[None, :]
         yaw = yaw0 + t * dyaw[:, None]
@@ -479,6 +494,7 @@ def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray, dist: np.ndarray 
     robot_yaw = heading[:, None] + lat.cfg_yaw[None, :]  # (K, C)
     robot_off = (lat.cfg_l[None, :, None] * e[:, None, :]
                  + p.d_cf * np.stack([np.cos(robot_yaw), np.sin(robot_yaw)], axis=-1)) / res
+    frame = _Frame(lat, off, motion, robot_off, robot_yaw, steps)
     gx, gy, w = float(goal[0]), float(goal[1]), p.heuristic_weight
     ox, oy = grid.origin[0] - lat.pad * res, grid.origin[1] - lat.pad * res  # padded-grid origin
     if dist is not None:
@@ -520,7 +536,7 @@ def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray, dist: np.ndarray 
         u = np.array([(x - ox) / res, (y - oy) / res])
         g = gs[i]
         kcs = (k + lat.turns) % n_head if i else lat.start_turns
-        for kc, cfg in _successors(lat, off, motion, robot_off, robot_yaw, steps, u, k, kcs, cfgs[i] if i else None):
+        for kc, cfg in _successors(frame, _Expansion(u, k, kcs, cfgs[i] if i else None)):
             nx, ny = x + L * cos_t[kc], y + L * sin_t[kc]
             cbx, cby = int((nx - ox) / pb), int((ny - oy) / pb)
             ng = g + lat.step_cost[(kc - k) % n_head]
@@ -569,9 +585,7 @@ def _path_ok(lat: _Lattice, xy: np.ndarray) -> bool:
     axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)  # (n, C, 2)
     l = lat.cfg_l[None, :, None]
     centre = xy[:, None, :] + l * e + p.d_cf * axis
-    ok = np.ones(yaw.shape, dtype=bool)
-    for sign in (1.0, -1.0):
-        ok &= grid.clearance(centre + sign * p.robot_circle_offset * axis) >= p.robot_clearance
+    ok = (grid.clearance(body_circles_batch(centre, yaw, p.robot_circle_offset)) >= p.robot_clearance).all(axis=-1)
     t = np.linspace(0.0, 1.0, int(math.ceil(lat.cfg_l.max() / (0.5 * lat.res))) + 1)[:, None]
     rope = xy[:, None, None, :] + t * (l * e)[:, :, None, :]  # (n, C, T, 2)
     ok &= (grid.clearance(rope) >= max(p.rope_margin, 1e-9)).all(axis=-1)
@@ -584,7 +598,7 @@ def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray) -> ReferencePath
     xy = nodes[:, :2]
     last = goal - xy[-1]
     if np.hypot(*last) > 1e-9:
-        turn = abs((math.atan2(last[1], last[0]) - nodes[-1, 2] + math.pi) % (2 * math.pi) - math.pi)
+        turn = abs(wrap_float(math.atan2(last[1], last[0]) - nodes[-1, 2]))
         if turn <= p.max_dtheta + 1e-9 and grid.segment_is_free(xy[-1], goal, margin=p.human_clearance):
             xy = np.vstack([xy, goal])
     out = _resample(xy, p.resample_spacing)

@@ -100,13 +100,3 @@ class KinematicLaikago:
             ph = self.gait_phase + offset
             angles += [[STAND[0]], [STAND[1] + 0.3 * amp * math.sin(ph)], [STAND[2] + 0.4 * amp * max(0.0, math.sin(ph))]]
         pb.resetJointStatesMultiDof(self.body, LEG_JOINTS, angles, physicsClientId=self.c)
-
-def body_circles(x: float, y: float, yaw: float, cfg: RobotConfig) -> np.ndarray:
-    """Centres (2, 2) of the two circles that cover the robot (paper, Fig. 5b)."""
-    e = np.array([math.cos(yaw), math.sin(yaw)])
-    return np.array([[x, y]]) + np.array([[cfg.body_circle_offset], [-cfg.body_circle_offset]]) * e
-
-
-def fixed_point(x: float, y: float, yaw: float, d_cf: float) -> tuple[float, float]:
-    """The traction device's anchor, d_cf behind the base centre."""
-    return x - d_cf * math.cos(yaw), y - d_cf * math.sin(yaw)

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from guide_env.config import CONFIG_DIR
+from guide_env.config import CONFIG_DIR, HumanConfig, RobotConfig
 from guide_env.fileio import atomic_write_text
+from guide_env.geometry import body_circles
 from guide_env.maps import MapError, OccupancyGrid, load_map, save_map
 
 SCENARIO_DIR = CONFIG_DIR / "scenarios"
@@ -34,23 +35,40 @@ class Scenario:
     robot_start: tuple[float, float, float] | None = None
 
 
-def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
-    """A built-in name, ``random_office[:SEED]``, or the path of a scenario YAML."""
-    if name_or_path.startswith("random_office"):
+def scenario_problem(name_or_path: str) -> str | None:
+    """What is wrong with a scenario name (see :func:`load_scenario`), or None; reads no map."""
+    if name_or_path in BUILTINS or name_or_path == "random_office":
+        return None
+    head, colon, seed = name_or_path.partition(":")
+    if head == "random_office" and colon:
+        try:
+            int(seed)
+        except ValueError:
+            return "the random_office seed must be an integer (random_office:SEED)"
+        return None
+    if Path(name_or_path).is_file():
+        return None
+    return f"unknown scenario (built-ins: {', '.join(BUILTINS)}, random_office[:SEED]; else the path of a scenario YAML)"
+
+
+def load_scenario(name_or_path: str, seed: int | None = None, robot: RobotConfig | None = None,
+                  human_radius: float | None = None) -> Scenario:
+    """A built-in name, ``random_office[:SEED]``, or the path of a scenario YAML.
+
+    ``random_office`` is seed ``seed`` (0 if None); ``random_office:SEED`` is SEED, whatever
+    ``seed``. ``robot`` and ``human_radius`` (default: RobotConfig's and HumanConfig's) check the starts.
+    """
+    problem = scenario_problem(name_or_path)
+    if problem:
+        raise MapError(f"scenario {name_or_path!r}: {problem}")
+    if name_or_path == "random_office" or name_or_path.startswith("random_office:"):
         _, _, fixed = name_or_path.partition(":")
-        if fixed:
-            try:
-                seed = int(fixed)
-            except ValueError:
-                raise MapError(f"random_office seed must be an integer, got {fixed!r}") from None
-        return random_office(0 if seed is None else seed)
+        return random_office(int(fixed) if fixed else 0 if seed is None else seed)
     path = SCENARIO_DIR / f"{name_or_path}.yaml" if name_or_path in BUILTINS else Path(name_or_path)
-    if not path.exists():
-        raise MapError(
-            f"scenario {name_or_path!r} is neither a built-in {BUILTINS + ('random_office',)} nor an existing file"
-        )
     try:
         data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise MapError(f"scenario file not found: {path}") from None
     except yaml.YAMLError as e:
         raise MapError(f"scenario {path} is not valid YAML: {e}") from None
     if not isinstance(data, dict):
@@ -63,15 +81,17 @@ def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
     if missing:
         raise MapError(f"scenario {path} lacks required keys {sorted(missing)}")
     grid = load_map(path.parent / str(data["map"]))
-    robot = data.get("robot_start")
+    robot_start = data.get("robot_start")
     return check_scenario(
         Scenario(
             name=str(data.get("name", path.stem)),
             grid=grid,
             human_start=_vector(data["human_start"], 3, "human_start", path),
             goal=_vector(data["goal"], 2, "goal", path),
-            robot_start=None if robot is None else _vector(robot, 3, "robot_start", path),
-        )
+            robot_start=None if robot_start is None else _vector(robot_start, 3, "robot_start", path),
+        ),
+        human_radius,
+        robot,
     )
 
 
@@ -81,8 +101,12 @@ def _vector(value: object, n: int, key: str, path: Path) -> tuple[float, ...]:
     return tuple(float(v) for v in value)
 
 
-def check_scenario(sc: Scenario, human_radius: float = 0.3) -> Scenario:
-    """Reject starts inside obstacles and goals the human cannot reach."""
+def check_scenario(sc: Scenario, human_radius: float | None = None, robot: RobotConfig | None = None) -> Scenario:
+    """Reject starts inside obstacles or closer to a wall than the body (the human's disk, each
+    of the robot's body circles), a robot that overlaps the human, and goals the human cannot
+    reach. ``human_radius`` and ``robot`` default to HumanConfig's and RobotConfig's."""
+    human_radius = HumanConfig().radius if human_radius is None else human_radius
+    robot = RobotConfig() if robot is None else robot
     grid = sc.grid
     hs, goal = np.array(sc.human_start[:2]), np.array(sc.goal)
     for label, xy in (("human_start", hs), ("goal", goal)):
@@ -93,8 +117,23 @@ def check_scenario(sc: Scenario, human_radius: float = 0.3) -> Scenario:
             f"scenario {sc.name}: human_start {tuple(hs)} is {grid.clearance(hs):.2f} m from a wall, "
             f"closer than the human's radius {human_radius} m"
         )
-    if sc.robot_start is not None and not grid.is_free(np.array(sc.robot_start[:2])):
-        raise MapError(f"scenario {sc.name}: robot_start {sc.robot_start[:2]} is inside an obstacle")
+    if sc.robot_start is not None:
+        x, y, yaw = sc.robot_start
+        if not grid.is_free(np.array([x, y])):
+            raise MapError(f"scenario {sc.name}: robot_start {(x, y)} is inside an obstacle")
+        circles = body_circles(x, y, yaw, robot.body_circle_offset)
+        clearance = float(grid.clearance(circles).min())
+        if clearance < robot.body_circle_radius:
+            raise MapError(
+                f"scenario {sc.name}: robot_start {sc.robot_start} puts a body circle {clearance:.2f} m from a wall, "
+                f"closer than its radius {robot.body_circle_radius} m"
+            )
+        gap = float(np.linalg.norm(circles - hs, axis=1).min())
+        if gap < human_radius + robot.body_circle_radius:
+            raise MapError(
+                f"scenario {sc.name}: robot_start {sc.robot_start} overlaps the human: a body circle is {gap:.2f} m "
+                f"from human_start, closer than {human_radius + robot.body_circle_radius} m (human radius + body circle radius)"
+            )
     if not grid.connected(hs, goal):
         raise MapError(f"scenario {sc.name}: the goal {tuple(goal)} cannot be reached from human_start {tuple(hs)}")
     return sc

@@ -11,6 +11,7 @@ import numpy as np
 import pybullet as pb
 
 from guide_env.config import SensorConfig
+from guide_env.geometry import wrap_trig
 from guide_env.maps import OccupancyGrid
 
 LIDAR_MIN_RANGE = 0.4  # rays start outside the robot's own body
@@ -48,14 +49,14 @@ def detect_human(
     if dropout or not lo <= rng_true <= hi or not grid.segment_is_free((x, y), human_xy):
         return None
     bearing = math.atan2(dy, dx) - yaw + rng.normal(0.0, cfg.detect_sigma_bearing)
-    return rng_true + rng.normal(0.0, cfg.detect_sigma_range), math.atan2(math.sin(bearing), math.cos(bearing))
+    return rng_true + rng.normal(0.0, cfg.detect_sigma_range), wrap_trig(bearing)
 
 
 def localize(pose: tuple[float, float, float], cfg: SensorConfig, rng: np.random.Generator) -> tuple[float, float, float]:
     x, y, yaw = pose
     e = rng.normal(0.0, 1.0, size=3)
     yaw_m = yaw + cfg.loc_sigma_yaw * e[2]
-    return x + cfg.loc_sigma_pos * e[0], y + cfg.loc_sigma_pos * e[1], math.atan2(math.sin(yaw_m), math.cos(yaw_m))
+    return x + cfg.loc_sigma_pos * e[0], y + cfg.loc_sigma_pos * e[1], wrap_trig(yaw_m)
 
 
 class LoadCell:

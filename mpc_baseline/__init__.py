@@ -13,6 +13,7 @@ from .params import (
     load_mpc_config,
 )
 from .robot_mpc import RobotMPC, RobotPlan, select_obstacles
+from .solver import PlanFailed
 
 __all__ = [
     "HumanMotionPlanner",
@@ -21,6 +22,7 @@ __all__ = [
     "IdentificationParams",
     "IpoptOptions",
     "MPCConfig",
+    "PlanFailed",
     "RobotGeometry",
     "RobotMPC",
     "RobotMPCParams",

@@ -57,29 +57,23 @@ tail cannot keep does not make the whole plan infeasible (IPOPT declares such pr
 locally infeasible over a few mm); the controller checks every plan on the whole map.
 """
 
+
 from __future__ import annotations
 
-import dataclasses
 import time
-from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
+from guide_env.geometry import nearest_branch, point_segment_distance
+
+from .human_nlp import HUMAN, NG, NOBS, NV, PARAMETERS, ROBOT, ROPE, Row, Var, build_nlp
+from .human_plan import Attempts, HumanPlan, ScheduleSolution, Start, WarmStart, shift_rows
 from .params import HumanPlannerParams
-from .robot_mpc import body_circles, finite_array, inflate, point_segment_distance, select_obstacles, softmin
-from .solver import ipopt_solver
+from .robot_mpc import body_circles, finite_array, inflate, select_obstacles
+from .schedules import ScheduleBounds, exact_states, guard_bounds, next_state, schedule, walk_asap
+from .solver import PlanFailed
 
-_NV = 10  # variables per step: F, phi, l, theta, x^h (2), obstacle slacks (4)
-_NOBS = 4  # obstacle rows per step: human, robot front, robot rear, rope
-
-
-def next_state(q: int, F_next: float, F: float, F_th: float, jump: float) -> int:
-    """The paper's transition q_{k+1} = delta(q_k, F_{k+1}, F_k); jump = delta_F * T."""
-    dF = F_next - F
-    if q == 0:
-        return int(dF >= jump or F >= F_th)
-    return int(dF >= -jump and F >= F_th)
+__all__ = ["HumanMotionPlanner", "HumanPlan", "next_state", "walking_speed"]
 
 
 def walking_speed(F: np.ndarray, alpha: float, beta: float) -> np.ndarray:
@@ -87,148 +81,17 @@ def walking_speed(F: np.ndarray, alpha: float, beta: float) -> np.ndarray:
     return np.maximum(0.0, alpha * np.asarray(F) + beta)
 
 
-@dataclass
-class HumanPlan:
-    """Plan over k = 0..N (index 0: now). Forces act on the human, towards the robot."""
-
-    F: np.ndarray  # (N+1, 2) force vectors; F[0] the measured one
-    e_F: np.ndarray  # (N+1, 2) force (= rope) directions, defined also where F = 0
-    l: np.ndarray  # (N+1,) distance human -> fixed point x^f
-    theta: np.ndarray  # (N+1,) robot yaw (continuous from theta0)
-    xh: np.ndarray  # (N+1, 2) human positions (exact roll-out of F and q)
-    xd: np.ndarray  # (N+1, 2) robot centre positions
-    q: np.ndarray  # (N+1,) 0 standing, 1 walking
-    success: bool
-    status: str
-    iterations: int  # IPOPT iterations, all schedules tried
-    solve_time_s: float  # wall time of the whole plan() call
-    cost: float = float("nan")
-    schedules_tried: int = 0
-    horizon_s: float = 3.0  # N * T
-    obstacles: np.ndarray | None = None  # (3, n_obstacles, 2) the map points planned against: human, robot circles, rope
-    clearance: np.ndarray | None = None  # (3, n_obstacles) their clearances
-    slack: np.ndarray | None = None  # (N+1,) m of clearance given up at each step (<= slack_max)
-
-
-    def robot_reference(self, t0: float, M: int, T: float) -> np.ndarray:
-        """Stage-2 reference (M+1, 3): robot (x, y, yaw) at t0 + kT after the plan's start,
-        linearly interpolated, held at the horizon's end."""
-        t_plan = np.arange(len(self.xd)) * (self.horizon_s / (len(self.xd) - 1))
-        t = np.clip(t0 + T * np.arange(M + 1), 0.0, t_plan[-1])
-        return np.column_stack([np.interp(t, t_plan, self.xd[:, 0]), np.interp(t, t_plan, self.xd[:, 1]),
-                                np.interp(t, t_plan, self.theta)])
-
-
-@dataclass
-class _Bounds:
-    q: np.ndarray  # (N+1,) schedule
-    lbF: np.ndarray  # (N,) bounds on F_1..F_N
-    ubF: np.ndarray
-    lbdF: np.ndarray  # (N,) bounds on F_{k+1} - F_k, k = 0..N-1
-    ubdF: np.ndarray
-
-
 class HumanMotionPlanner:
     """Build the NLP once; plan() every planner step (5 Hz)."""
 
     def __init__(self, params: HumanPlannerParams | None = None) -> None:
         self.params = p = params or HumanPlannerParams()
-        N, n, g = p.N, p.n_obstacles, p.geometry
+        g = p.geometry
         self._r_h = inflate(g.d_s + g.r_h + g.r_obs, p.obstacle_spacing)
         self._r_d = inflate(g.d_s + g.r_d + g.r_obs, p.obstacle_spacing)
         self._r_rope = inflate(g.rope_clearance + g.r_obs, p.obstacle_spacing)
-
-        W = ca.SX.sym("w", _NV, N)
-        Fm, phi, ell, th, XH, S = W[0, :], W[1, :], W[2, :], W[3, :], W[4:6, :], W[6:10, :]
-        P = {
-            "xh0": ca.SX.sym("xh0", 2),
-            "s0": ca.SX.sym("s0", 4),  # F0, phi0, l0, theta0
-            "q": ca.SX.sym("q", N),  # q_0..q_{N-1}
-            "ab": ca.SX.sym("ab", 2),
-            "ref": ca.SX.sym("ref", 2, N),  # x^h* for k = 0..N-1
-            "target": ca.SX.sym("target", 2),
-            "obs": ca.SX.sym("obs", 2, 3 * n),  # the n points of each body: human, robot, rope
-            "r_req": ca.SX.sym("r_req", 3, n),  # required clearances: human, robot, rope
-        }
-        Fm = ca.horzcat(P["s0"][0], Fm)
-        phi = ca.horzcat(P["s0"][1], phi)
-        ell = ca.horzcat(P["s0"][2], ell)
-        th = ca.horzcat(P["s0"][3], th)
-        XH = ca.horzcat(P["xh0"], XH)
-        alpha, beta = P["ab"][0], P["ab"][1]
-        Qh, Qt, QF = p.Q_h, p.Q_t, p.Q_F
-        obs_h, obs_d, obs_r = P["obs"][:, :n], P["obs"][:, n:2 * n], P["obs"][:, 2 * n:]
-
-        def e(a: ca.SX) -> ca.SX:
-            return ca.vertcat(ca.cos(a), ca.sin(a))
-
-        # robot centres k = 0..N, whose steps should stay within stage 2's reach (robot_limits)
-        XD = [XH[:, k] + ell[k] * e(phi[k]) + g.d_cf * e(th[k]) for k in range(N + 1)]
-        vx_min, vx_max, vy_max, omega_max = (v * p.T for v in p.robot_limits)
-        cost = 0
-        blocks = []
-        for k in range(N):
-            ek, ek1 = e(phi[k]), e(phi[k + 1])
-            v = ca.fmax(0, alpha * Fm[k] + beta)
-            dyn = XH[:, k + 1] - (XH[:, k] + P["q"][k] * v * ek * p.T)
-            dF = Fm[k + 1] - Fm[k]
-            dphi = phi[k + 1] - phi[k]
-            phith = phi[k + 1] - th[k + 1]
-            # obstacles at step k+1
-            xh = XH[:, k + 1]
-            xf = xh + ell[k + 1] * ek1
-            eth = e(th[k + 1])
-            xd = xf + g.d_cf * eth
-            rows = [softmin(ca.sum1((obs_h - ca.repmat(xh, 1, n)) ** 2), P["r_req"][0, :], p.softmin_sharpness)]
-            for c in (xd + g.circle_offset * eth, xd - g.circle_offset * eth):
-                rows.append(softmin(ca.sum1((obs_d - ca.repmat(c, 1, n)) ** 2), P["r_req"][1, :], p.softmin_sharpness))
-            rel = obs_r - ca.repmat(xh, 1, n)
-            seg = xf - xh
-            t = ca.fmin(1, ca.fmax(0, (seg.T @ rel) / (ell[k + 1] ** 2)))
-            near = rel - seg @ t
-            rows.append(softmin(ca.sum1(near**2), P["r_req"][2, :], p.softmin_sharpness))
-            # slacks in units of slack_max: a penalty gradient of w_slack * slack_max, not w_slack,
-            # keeps IPOPT's gradient-based objective scaling from drowning the other costs
-            sigma = p.slack_max * S[:, k]
-            blocks.append(ca.vertcat(dyn, dF, dphi, phith, ca.vertcat(*rows) + sigma))
-            # the robot's step in its own frame (mid-step yaw) and its turn: beyond the limits a
-            # quadratic penalty, not a bound (hard rows leave IPOPT no feasible point in many
-            # safe-stop restarts), on a smooth max(0, x) (1 cm wide): max() itself has a kink
-            # that costs IPOPT iterations on every solve
-            th_mid = 0.5 * (th[k] + th[k + 1])
-            move = XD[k + 1] - XD[k]
-            fwd = ca.cos(th_mid) * move[0] + ca.sin(th_mid) * move[1]
-            lat = -ca.sin(th_mid) * move[0] + ca.cos(th_mid) * move[1]
-            turn = th[k + 1] - th[k]
-            over = ca.vertcat(fwd - vx_max, vx_min - fwd, lat - vy_max, -vy_max - lat, turn - omega_max, -omega_max - turn)
-            cost += p.w_reach * ca.sumsqr(0.5 * (over + ca.sqrt(over**2 + 1e-4)))
-            cost += p.w_slack * ca.sum1(sigma) + p.w_slack * 10 * ca.sumsqr(sigma)
-
-            ex = XH[:, k] - P["ref"][:, k]
-            cost += Qh[0] * ex[0] ** 2 + Qh[1] * ex[1] ** 2
-            dFv = Fm[k + 1] * ek1 - Fm[k] * ek
-            cost += QF[0] * dFv[0] ** 2 + QF[1] * dFv[1] ** 2
-            cost += p.w_dtheta * (1 - ca.cos(th[k + 1] - th[k]))
-            cost += p.w_l * (p.K * (ell[k + 1] - ell[k]) - dF) ** 2
-        eN = XH[:, N] - P["target"]
-        cost += Qt[0] * eN[0] ** 2 + Qt[1] * eN[1] ** 2
-
-        self._order = ("xh0", "s0", "q", "ab", "ref", "target", "obs", "r_req")
-        par = ca.vertcat(*(ca.vec(P[name]) for name in self._order))
-        gexpr = ca.vertcat(*blocks)
-        self._ng_step = 9
-        nlp = {"x": ca.vec(W), "f": cost, "g": gexpr, "p": par}
-        self._g = ca.Function("g", [ca.vec(W), par], [gexpr])
-        self._solver = ipopt_solver("human_planner", nlp, p.ipopt)
-        # a schedule without the previous plan's multipliers solves from a cold interior
-        # point: IPOPT's warm-start initialisation with zero multipliers takes several times
-        # the iterations of a cold start
-        cold = dataclasses.replace(p.ipopt, warm_start=False)
-        self._cold_solver = ipopt_solver("human_planner_cold", nlp, cold) if p.ipopt.warm_start else self._solver
-        # the second schedule of a call: fewer iterations, so that one call stays bounded
-        probe = dataclasses.replace(cold, max_iter=min(p.probe_max_iter, p.ipopt.max_iter))
-        self._probe_solver = ipopt_solver("human_planner_probe", nlp, probe)
-        self._prev: dict[str, np.ndarray] | None = None
+        self._nlp = build_nlp(p)
+        self._prev: WarmStart | None = None
         self._stop_next = 0  # the stop schedule the next call tries first
 
     @property
@@ -241,51 +104,6 @@ class HumanMotionPlanner:
         self._prev = None
         self._stop_next = 0
 
-    # ---- schedules -------------------------------------------------------
-    def _bounds(self, q: np.ndarray, F0: float) -> _Bounds | None:
-        """Guard bounds that make the transition rule produce schedule q; None if impossible."""
-        p = self.params
-        N, th, jump, m = p.N, p.F_th, p.delta_F * p.T, p.guard_margin
-        lbF, ubF = np.full(N, p.F_min), np.full(N, p.F_max)
-        lbdF, ubdF = np.full(N, -np.inf), np.full(N, np.inf)
-        for k in range(N):
-            a, b = int(q[k]), int(q[k + 1])
-            if k == 0:
-                walk_now = F0 >= th  # exact rule on the measured force
-                if (a, b) == (1, 1):
-                    if not walk_now:
-                        return None
-                    lbdF[0] = -jump + m
-                elif (a, b) == (1, 0):
-                    if walk_now:
-                        ubdF[0] = -jump - m
-                elif (a, b) == (0, 0):
-                    if walk_now:
-                        return None
-                    ubdF[0] = jump - m
-                elif not walk_now:  # (0, 1)
-                    lbdF[0] = jump + m
-                continue
-            if b == 1:
-                lbF[k - 1] = max(lbF[k - 1], th + m)
-                if a == 1:
-                    lbdF[k] = -jump + m
-            else:
-                ubF[k - 1] = min(ubF[k - 1], th - m)
-                if a == 0:
-                    ubdF[k] = jump - m
-        if np.any(lbF > ubF):
-            return None
-        return _Bounds(np.asarray(q, dtype=int), lbF, ubF, lbdF, ubdF)
-
-    def _schedule(self, q0: int, first_stand: int, restart: int) -> np.ndarray:
-        """q_0 = q0; standing for first_stand <= k < restart, walking elsewhere."""
-        q = np.ones(self.params.N + 1, dtype=int)
-        q[first_stand:restart] = 0
-        q[0] = q0
-        return q
-
-    # ---- planning ---------------------------------------------------------
     def plan(
         self,
         xh0: np.ndarray,
@@ -309,49 +127,31 @@ class HumanMotionPlanner:
         n_obstacles nearest the predicted motion are used); target (2,) the
         terminal point, ref_path[-1] by default; initial (N, 4) the guess of F, phi, l,
         theta for k = 1..N when there is no previous plan to shift. Never raises on solver failure:
-        success=False, and the controller keeps its shifted previous plan.
+        success=False, and the controller keeps its shifted previous plan. Raises PlanFailed for
+        the degenerate input of a human on the robot's fixed point, ValueError for malformed ones.
         """
         t_start = time.perf_counter()
         p = self.params
         N = p.N
-        xh0 = finite_array(xh0, (2,), "xh0")
-        xd0 = finite_array(xd0, (2,), "xd0")
-        theta0 = float(finite_array(theta0, (), "theta0"))
-        F0 = float(finite_array(F0, (), "F0"))
         ref = finite_array(ref_path, (N + 1, 2), "ref_path")
+        start = self._start(xh0, xd0, theta0, F0, q0, alpha, beta)
         target = ref[-1] if target is None else finite_array(target, (2,), "target")
-        alpha, beta = float(finite_array(alpha, (), "alpha")), float(finite_array(beta, (), "beta"))
-        if F0 < 0:
-            raise ValueError(f"F0: tension must be >= 0, got {F0}")
-        if q0 not in (0, 1):
-            raise ValueError(f"q0: expected 0 (standing) or 1 (walking), got {q0!r}")
-        if alpha <= 0:
-            raise ValueError(f"alpha: must be > 0 (speed grows with force), got {alpha}")
+        xh0, F0, q0, g = start.xh0, start.F0, start.q0, p.geometry
 
-        g = p.geometry
-        e_th0 = np.array([np.cos(theta0), np.sin(theta0)])
-        rope0 = xd0 - g.d_cf * e_th0 - xh0
-        l0 = float(np.hypot(*rope0))
-        if l0 < 1e-3:
-            raise ValueError("xh0, xd0: the human is at the robot's fixed point (rope length 0)")
-        phi0 = float(np.arctan2(rope0[1], rope0[0]))
-        # yaw on the branch of the rope angle so that |phi - theta| is the true angle
-        th0 = phi0 + (theta0 - phi0 + np.pi) % (2 * np.pi) - np.pi
-        s0 = np.array([F0, phi0, l0, th0])
-
-        guess = self._guess(s0, initial)
+        guess = self._guess(start, initial)
         # the step to k=1 is committed (F_0, q_0 fixed): fail only on a true collision,
         # a cut into the safety margin is relaxed like the current state's
-        xh1 = xh0 + q0 * walking_speed(F0, alpha, beta) * np.array([np.cos(phi0), np.sin(phi0)]) * p.T
-        obs, r_req, mask = self._obstacles(obstacles, xh0, xh1, s0, guess, ref)
-        if np.any(mask[0] & (np.linalg.norm(obs[0] - xh1, axis=1) < g.r_h + g.r_obs)):
-            return self._fail(t_start, guess, s0, xh0, q0, "committed first step collides", 0, 0)
-        base = {"xh0": xh0, "s0": s0, "ab": np.array([alpha, beta]), "ref": ref[:N], "target": target,
-                "obs": obs.reshape(-1, 2), "r_req": r_req}
+        e_phi0 = np.array([np.cos(start.phi0), np.sin(start.phi0)])
+        xh1 = xh0 + q0 * walking_speed(F0, start.alpha, start.beta) * e_phi0 * p.T
+        obs, r_req, mask = self._obstacles(obstacles, start, xh1, guess, ref)
+        if np.any(mask[HUMAN] & (np.linalg.norm(obs[HUMAN] - xh1, axis=1) < g.r_h + g.r_obs)):
+            return self._fail(start, guess, "committed first step collides", Attempts(t_start, 0, 0))
+        base = {"xh0": xh0, "s0": start.s0, "ab": np.array([start.alpha, start.beta]), "ref": ref[:N],
+                "target": target, "obs": obs.reshape(-1, 2), "r_req": r_req}
 
-        asap = self._asap(q0, F0)
+        asap = walk_asap(q0, F0, p)
         tried: list[tuple[int, ...]] = []
-        results = []
+        results: list[ScheduleSolution] = []
         iterations = 0
 
         def attempt(q: np.ndarray) -> None:
@@ -360,13 +160,13 @@ class HumanMotionPlanner:
             if key in tried or len(tried) >= p.max_schedule_tries:
                 return
             tried.append(key)
-            bnd = self._bounds(q, F0)
+            bnd = guard_bounds(q, F0, p)
             if bnd is None:
                 return
             res = self._solve(bnd, base, guess, warm=self._prev if key == self._incumbent_key(q0) else None,
                               probe=len(tried) > 1)
-            iterations += res["iterations"]
-            if res["success"]:
+            iterations += res.iterations
+            if res.success:
                 results.append(res)
 
         incumbent = self._incumbent(q0, F0)
@@ -381,54 +181,70 @@ class HumanMotionPlanner:
                 if len(tried) >= p.max_schedule_tries:
                     break
                 k = (self._stop_next + i) % len(restarts)
-                attempt(self._schedule(q0, first, min(restarts[k], N + 1)))
+                attempt(schedule(q0, first, min(restarts[k], N + 1), N))
                 self._stop_next = (k + 1) % len(restarts)
 
         if not results:
-            return self._fail(t_start, guess, s0, xh0, q0, "no feasible schedule", iterations, len(tried))
-        best = min(results, key=lambda r: r["cost"])
-        plan = self._finish(best, s0, xh0, theta0, th0, alpha, beta, t_start, iterations, len(tried))
+            return self._fail(start, guess, "no feasible schedule", Attempts(t_start, iterations, len(tried)))
+        best = min(results, key=lambda r: r.cost)
+        plan = self._finish(best, start, Attempts(t_start, iterations, len(tried)))
         plan.obstacles, plan.clearance = obs, r_req
         return plan
 
-    def _asap(self, q0: int, F0: float) -> np.ndarray:
-        """Walk from the first step the rule allows."""
-        if q0 == 1 and F0 < self.params.F_th:
-            return self._schedule(1, 1, 2)
-        return self._schedule(q0, 1, 1)
+    def _start(self, xh0, xd0, theta0, F0, q0, alpha, beta) -> Start:
+        """The inputs checked, and the rope's state now from the poses."""
+        xh0 = finite_array(xh0, (2,), "xh0")
+        xd0 = finite_array(xd0, (2,), "xd0")
+        theta0 = float(finite_array(theta0, (), "theta0"))
+        F0 = float(finite_array(F0, (), "F0"))
+        alpha, beta = float(finite_array(alpha, (), "alpha")), float(finite_array(beta, (), "beta"))
+        if F0 < 0:
+            raise ValueError(f"F0: tension must be >= 0, got {F0}")
+        if q0 not in (0, 1):
+            raise ValueError(f"q0: expected 0 (standing) or 1 (walking), got {q0!r}")
+        if alpha <= 0:
+            raise ValueError(f"alpha: must be > 0 (speed grows with force), got {alpha}")
+        e_th0 = np.array([np.cos(theta0), np.sin(theta0)])
+        rope0 = xd0 - self.params.geometry.d_cf * e_th0 - xh0
+        l0 = float(np.hypot(*rope0))
+        if l0 < 1e-3:  # an estimate on the fixed point: no rope direction to plan from
+            raise PlanFailed("xh0, xd0: the human is at the robot's fixed point (rope length 0)")
+        phi0 = float(np.arctan2(rope0[1], rope0[0]))
+        th0 = nearest_branch(theta0, phi0)
+        return Start(xh0, theta0, th0, F0, phi0, l0, q0, alpha, beta)
 
     def _incumbent_key(self, q0: int) -> tuple[int, ...] | None:
         if self._prev is None:
             return None
-        q = np.concatenate([self._prev["q"][1:], self._prev["q"][-1:]])
+        q = np.concatenate([self._prev.q[1:], self._prev.q[-1:]])
         q[0] = q0
         return tuple(int(v) for v in q)
 
     def _incumbent(self, q0: int, F0: float) -> np.ndarray | None:
         key = self._incumbent_key(q0)
-        if key is None or self._bounds(np.array(key), F0) is None:
+        if key is None or guard_bounds(np.array(key), F0, self.params) is None:
             return None
         return np.array(key)
 
-    def _guess(self, s0: np.ndarray, initial: np.ndarray | None = None) -> np.ndarray:
-        """Initial primal values (N, 4): shifted previous plan, else ``initial``, else hold the
-        current state."""
+    def _guess(self, start: Start, initial: np.ndarray | None = None) -> np.ndarray:
+        """Initial primal values (N, 4; columns Var.GUESS): shifted previous plan, else
+        ``initial``, else hold the current state."""
         p = self.params
         if self._prev is None and initial is None:
-            F = np.clip(max(s0[0], p.F_th + 2.0), p.F_min, p.F_max)
-            l = np.clip(s0[2], p.l_min, p.l_max)
-            return np.tile([F, s0[1], l, s0[3]], (p.N, 1))
+            F = np.clip(max(start.F0, p.F_th + 2.0), p.F_min, p.F_max)
+            l = np.clip(start.l0, p.l_min, p.l_max)
+            return np.tile([F, start.phi0, l, start.th0], (p.N, 1))
         if self._prev is not None:
-            w = self._prev["w"][:, :4]
+            w = self._prev.w[:, Var.GUESS]
             w = np.vstack([w[1:], w[-1:]])
         else:
             w = finite_array(initial, (p.N, 4), "initial").copy()
-            w[:, 0] = np.clip(w[:, 0], p.F_min, p.F_max)
-            w[:, 2] = np.clip(w[:, 2], p.l_min, p.l_max)
+            w[:, Var.F] = np.clip(w[:, Var.F], p.F_min, p.F_max)
+            w[:, Var.L] = np.clip(w[:, Var.L], p.l_min, p.l_max)
         # the angles may sit on another 2*pi branch than the current rope angle
-        shift = 2 * np.pi * np.round((w[0, 1] - s0[1]) / (2 * np.pi))
-        w[:, 1] -= shift
-        w[:, 3] -= shift
+        shift = 2 * np.pi * np.round((w[0, Var.PHI] - start.phi0) / (2 * np.pi))
+        w[:, Var.PHI] -= shift
+        w[:, Var.THETA] -= shift
         return w
 
     def _rollout(self, xh0: np.ndarray, q: np.ndarray, Fm: np.ndarray, phi: np.ndarray, alpha: float, beta: float) -> np.ndarray:
@@ -443,27 +259,30 @@ class HumanMotionPlanner:
         e = np.stack([np.cos(phi), np.sin(phi)], 1)
         return xh + l[:, None] * e + self.params.geometry.d_cf * np.stack([np.cos(th), np.sin(th)], 1)
 
-    def _obstacles(self, points: np.ndarray, xh0: np.ndarray, xh1: np.ndarray, s0: np.ndarray, guess: np.ndarray, ref: np.ndarray):
+    def _states(self, start: Start, w: np.ndarray, th0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """phi, l, theta for k = 0..N: the start's (theta0 as ``th0``), then the columns of w."""
+        return (np.concatenate([[start.phi0], w[:, Var.PHI]]), np.concatenate([[start.l0], w[:, Var.L]]),
+                np.concatenate([[th0], w[:, Var.THETA]]))
+
+    def _obstacles(self, points: np.ndarray, start: Start, xh1: np.ndarray, guess: np.ndarray, ref: np.ndarray):
         """The n_obstacles map points nearest each body's predicted motion (human, robot
         circles, rope: one set each, so that a wall by the robot does not use up the points a
         door jamb by the person needs), (3, n, 2); their relaxed clearances (3, n); real-point
         masks (3, n)."""
-        p, g = self.params, self.params.geometry
-        phi = np.concatenate([[s0[1]], guess[:, 1]])
-        l = np.concatenate([[s0[2]], guess[:, 2]])
-        th = np.concatenate([[s0[3]], guess[:, 3]])
+        p, g, xh0 = self.params, self.params.geometry, start.xh0
+        phi, l, th = self._states(start, guess, start.th0)
         xh = np.vstack([xh0, ref[1:]])
         xd = self._robot(xh, phi, l, th)
         xf = xd - g.d_cf * np.stack([np.cos(th), np.sin(th)], 1)
         rope = (xh[:, None] + np.linspace(0.0, 1.0, 4)[None, :, None] * (xf - xh)[:, None]).reshape(-1, 2)
         chosen = [select_obstacles(points, anchors, p.n_obstacles, p.obstacle_spacing)
-                  for anchors in (xh, body_circles(xd, th, g).reshape(-1, 2), rope)]
+                  for anchors in (xh, body_circles(xd, th, g).reshape(-1, 2), rope)]  # HUMAN, ROBOT, ROPE
         obs = np.stack([c[0] for c in chosen])
         mask = np.stack([c[1] for c in chosen])
         circles0 = body_circles(xd[0], th[0], g)
-        d_h = np.minimum(np.linalg.norm(obs[0] - xh0, axis=1), np.linalg.norm(obs[0] - xh1, axis=1))
-        d_d = np.linalg.norm(obs[1][:, None, :] - circles0[None], axis=2).min(1)
-        d_r = point_segment_distance(obs[2], xh0, xf[0])
+        d_h = np.minimum(np.linalg.norm(obs[HUMAN] - xh0, axis=1), np.linalg.norm(obs[HUMAN] - xh1, axis=1))
+        d_d = np.linalg.norm(obs[ROBOT][:, None, :] - circles0[None], axis=2).min(1)
+        d_r = point_segment_distance(obs[ROPE], xh0, xf[0])
         req = np.stack([np.minimum(self._r_h, d_h), np.minimum(self._r_d, d_d), np.minimum(self._r_rope, d_r)])
         return obs, np.where(mask, np.maximum(req, 0.0), 0.0), mask
 
@@ -475,118 +294,87 @@ class HumanMotionPlanner:
         reach = 0.5 * p.robot_limits[1] * p.T * np.arange(1, p.N + 1)
         return np.minimum(p.l_min, l0 + reach), np.maximum(p.l_max, l0 - reach)
 
-    def _solve(self, bnd: _Bounds, base: dict, guess: np.ndarray, warm: dict | None, probe: bool = False) -> dict:
+    def _solve(self, bnd: ScheduleBounds, base: dict, guess: np.ndarray, warm: WarmStart | None,
+               probe: bool = False) -> ScheduleSolution:
         p = self.params
         N = p.N
         values = {**base, "q": bnd.q[:N].astype(float)}
         # casadi vec() is column-major: (k, 2) arrays flatten row-wise, r_req (3, n) column-wise
         values["r_req"] = np.asarray(values["r_req"]).ravel(order="F")
-        par = np.concatenate([np.ravel(np.asarray(values[name], dtype=float)) for name in self._order])
+        par = np.concatenate([np.ravel(np.asarray(values[name], dtype=float)) for name in PARAMETERS])
         # guess forces inside the schedule's bounds, positions from the exact roll-out
         w = guess.copy()
-        w[:, 0] = np.clip(w[:, 0], bnd.lbF, bnd.ubF)
-        Fm = np.concatenate([[base["s0"][0]], w[:, 0]])
-        phi = np.concatenate([[base["s0"][1]], w[:, 1]])
+        w[:, Var.F] = np.clip(w[:, Var.F], bnd.lbF, bnd.ubF)
+        s0 = base["s0"]
+        Fm = np.concatenate([[s0[0]], w[:, Var.F]])
+        phi = np.concatenate([[s0[1]], w[:, Var.PHI]])
         xh = self._rollout(base["xh0"], bnd.q, Fm, phi, *base["ab"])
-        x0 = np.hstack([w, xh[1:], np.zeros((N, _NOBS))])
+        x0 = np.hstack([w, xh[1:], np.zeros((N, NOBS))])  # the columns of Var, in order
         # slacks start at the guess's violations: IPOPT starts feasible in the obstacle rows
-        rows = np.asarray(self._g(x0.ravel(), par)).reshape(N, self._ng_step)[:, 5:]
-        x0[:, 6:] = np.clip(-rows / max(p.slack_max, 1e-9), 0.0, 1.0)
+        rows = np.asarray(self._nlp.g(x0.ravel(), par)).reshape(N, NG)[:, Row.OBSTACLES]
+        x0[:, Var.SLACK] = np.clip(-rows / max(p.slack_max, 1e-9), 0.0, 1.0)
         x0 = x0.ravel()
 
         inf = np.inf
-        l_lo, l_hi = self._rope_bounds(float(base["s0"][2]))
+        l_lo, l_hi = self._rope_bounds(float(s0[2]))
         lbx = np.column_stack([bnd.lbF, np.full(N, -inf), l_lo, np.full(N, -inf), np.full((N, 2), -inf),
-                               np.zeros((N, _NOBS))]).ravel()
+                               np.zeros((N, NOBS))]).ravel()
         ubx = np.column_stack([bnd.ubF, np.full(N, inf), l_hi, np.full(N, inf), np.full((N, 2), inf),
-                               np.ones((N, _NOBS))]).ravel()
-        ng = self._ng_step
-        lbg = np.zeros((N, ng))
-        ubg = np.full((N, ng), inf)
-        ubg[:, :2] = 0.0
-        lbg[:, 2], ubg[:, 2] = bnd.lbdF, bnd.ubdF
-        lbg[:, 3], ubg[:, 3] = -p.phi_F, p.phi_F
-        lbg[:, 4], ubg[:, 4] = -p.phi_theta, p.phi_theta
+                               np.ones((N, NOBS))]).ravel()
+        lbg = np.zeros((N, NG))
+        ubg = np.full((N, NG), inf)
+        ubg[:, Row.DYNAMICS] = 0.0
+        lbg[:, Row.DF], ubg[:, Row.DF] = bnd.lbdF, bnd.ubdF
+        lbg[:, Row.DPHI], ubg[:, Row.DPHI] = -p.phi_F, p.phi_F
+        lbg[:, Row.PHI_THETA], ubg[:, Row.PHI_THETA] = -p.phi_theta, p.phi_theta
         args = {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": lbg.ravel(), "ubg": ubg.ravel()}
         if warm is not None:
-            args["lam_x0"] = _shift_rows(warm["lam_x"].reshape(N, _NV))
-            args["lam_g0"] = _shift_rows(warm["lam_g"].reshape(N, ng))
-        solver = self._probe_solver if probe else self._solver if warm is not None else self._cold_solver
+            args["lam_x0"] = shift_rows(warm.lam_x.reshape(N, NV))
+            args["lam_g0"] = shift_rows(warm.lam_g.reshape(N, NG))
+        solver = self._nlp.probe if probe else self._nlp.warm if warm is not None else self._nlp.cold
         sol = solver(**args)
         stats = solver.stats()
-        wsol = np.asarray(sol["x"]).reshape(N, _NV)
-        Fm = np.concatenate([[base["s0"][0]], wsol[:, 0]])
-        q_exact = self._exact_q(bnd.q[0], Fm)
-        slack = p.slack_max * wsol[:, 6:].max(axis=1)
+        wsol = np.asarray(sol["x"]).reshape(N, NV)
+        Fm = np.concatenate([[s0[0]], wsol[:, Var.F]])
+        q_exact = exact_states(bnd.q[0], Fm, p)
+        slack = p.slack_max * wsol[:, Var.SLACK].max(axis=1)
         solved = bool(stats["success"])
         if not solved and stats["return_status"] == "Maximum_Iterations_Exceeded":
-            g = np.asarray(self._g(wsol.ravel(), par)).ravel()
+            g = np.asarray(self._nlp.g(wsol.ravel(), par)).ravel()
             off = np.concatenate([lbg.ravel() - g, g - ubg.ravel(), lbx - wsol.ravel(), wsol.ravel() - ubx])
             solved = float(off.max()) <= p.capped_feasibility_tol
-        ok = solved and np.array_equal(q_exact, bnd.q)
-        return {
-            "success": ok,
-            "status": str(stats["return_status"]),
-            "iterations": int(stats["iter_count"]),
-            "cost": float(sol["f"]),
-            "w": wsol,
-            "q": bnd.q,
-            "Fm": Fm,
-            "lam_x": np.asarray(sol["lam_x"]).ravel(),
-            "lam_g": np.asarray(sol["lam_g"]).ravel(),
-            "slack": slack,
-        }
+        return ScheduleSolution(
+            success=solved and np.array_equal(q_exact, bnd.q), status=str(stats["return_status"]),
+            iterations=int(stats["iter_count"]), cost=float(sol["f"]), w=wsol, q=bnd.q, Fm=Fm,
+            lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel(), slack=slack)
 
-    def _exact_q(self, q0: int, Fm: np.ndarray) -> np.ndarray:
-        p = self.params
-        q = np.empty(p.N + 1, dtype=int)
-        q[0] = q0
-        for k in range(p.N):
-            q[k + 1] = next_state(int(q[k]), float(Fm[k + 1]), float(Fm[k]), p.F_th, p.delta_F * p.T)
-        return q
-
-    def _finish(self, res, s0, xh0, theta0, th0, alpha, beta, t_start, iterations, tries) -> HumanPlan:
-        w = res["w"]
-        Fm = res["Fm"]
-        phi = np.concatenate([[s0[1]], w[:, 1]])
-        l = np.concatenate([[s0[2]], w[:, 2]])
-        th = np.concatenate([[th0], w[:, 3]])
-        xh = self._rollout(xh0, res["q"], Fm, phi, alpha, beta)
+    def _finish(self, sol: ScheduleSolution, start: Start, spent: Attempts) -> HumanPlan:
+        phi, l, th = self._states(start, sol.w, start.th0)
+        xh = self._rollout(start.xh0, sol.q, sol.Fm, phi, start.alpha, start.beta)
         xd = self._robot(xh, phi, l, th)
-        self._prev = {"w": w, "q": res["q"], "lam_x": res["lam_x"], "lam_g": res["lam_g"]}
+        self._prev = WarmStart(sol.w, sol.q, sol.lam_x, sol.lam_g)
         e_F = np.stack([np.cos(phi), np.sin(phi)], 1)
         return HumanPlan(
-            F=Fm[:, None] * e_F, e_F=e_F, l=l, theta=theta0 + (th - th0), xh=xh, xd=xd, q=res["q"].copy(),
-            success=True, status=res["status"], iterations=iterations,
-            solve_time_s=time.perf_counter() - t_start, cost=res["cost"], schedules_tried=tries,
-            horizon_s=self.params.N * self.params.T, slack=np.concatenate([[0.0], res["slack"]]),
+            F=sol.Fm[:, None] * e_F, e_F=e_F, l=l, theta=start.theta0 + (th - start.th0), xh=xh, xd=xd,
+            q=sol.q.copy(), success=True, status=sol.status, iterations=spent.iterations,
+            solve_time_s=time.perf_counter() - spent.t_start, cost=sol.cost, schedules_tried=spent.tries,
+            horizon_s=self.params.N * self.params.T, slack=np.concatenate([[0.0], sol.slack]),
         )
 
-    def _fail(self, t_start, guess, s0, xh0, q0, status, iterations, tries) -> HumanPlan:
+    def _fail(self, start: Start, guess: np.ndarray, status: str, spent: Attempts) -> HumanPlan:
         """success=False with the guess as placeholder arrays; the previous plan is kept,
         shifted one step so that it stays aligned with time for the next call."""
         N = self.params.N
         if self._prev is not None:
-            prev = self._prev
-            self._prev = {
-                "w": np.vstack([prev["w"][1:], prev["w"][-1:]]),
-                "q": np.concatenate([prev["q"][1:], prev["q"][-1:]]),
-                "lam_x": _shift_rows(prev["lam_x"].reshape(N, _NV)),
-                "lam_g": _shift_rows(prev["lam_g"].reshape(N, self._ng_step)),
-            }
-        phi = np.concatenate([[s0[1]], guess[:, 1]])
-        l = np.concatenate([[s0[2]], guess[:, 2]])
-        th = np.concatenate([[s0[3]], guess[:, 3]])
-        Fm = np.concatenate([[s0[0]], guess[:, 0]])
-        xh = np.tile(xh0, (N + 1, 1))
+            self._prev = self._prev.shifted()
+        phi, l, th = self._states(start, guess, start.th0)
+        Fm = np.concatenate([[start.F0], guess[:, Var.F]])
+        xh = np.tile(start.xh0, (N + 1, 1))
         e_F = np.stack([np.cos(phi), np.sin(phi)], 1)
         return HumanPlan(
             F=Fm[:, None] * e_F, e_F=e_F, l=l, theta=th, xh=xh,
-            xd=self._robot(xh, phi, l, th), q=np.full(N + 1, q0, dtype=int), success=False,
-            status=status, iterations=iterations, solve_time_s=time.perf_counter() - t_start,
-            schedules_tried=tries, horizon_s=self.params.N * self.params.T,
+            xd=self._robot(xh, phi, l, th), q=np.full(N + 1, start.q0, dtype=int), success=False,
+            status=status, iterations=spent.iterations, solve_time_s=time.perf_counter() - spent.t_start,
+            schedules_tried=spent.tries, horizon_s=self.params.N * self.params.T,
         )
 
-
-def _shift_rows(a: np.ndarray) -> np.ndarray:
-    return np.vstack([a[1:], a[-1:]]).ravel()

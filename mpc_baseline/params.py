@@ -10,22 +10,36 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-import yaml
+from guide_env.config import Range, RobotConfig, build, read_yaml
+
+from .loop_params import ArrivalParams, GuidanceParams, RouteParams, SafeStopParams, ShieldParams
 
 
 @dataclass(frozen=True)
 class RobotGeometry:
-    """Key points of the robot (paper Fig. 1b) and the human's expansion circle."""
+    """Key points of the robot (paper Fig. 1b) and the human's expansion circle.
+
+    The robot's footprint is the env's (configs/env.yaml's robot section): ``for_robot`` sets
+    d_cf, circle_offset and r_d from it. The defaults here are those of the default robot.
+    """
 
     d_cf: float = 0.35  # fixed point of the traction device behind the centre (m)
     circle_offset: float = 0.18  # body circles at +-offset along the body axis (m)
-    r_d: float = 0.235  # robot circle radius (m): covers the chassis (0.58 x 0.39 m) from +-0.18 m (0.2 leaves its corners out)
+    r_d: float = 0.235  # robot circle radius (m): the env's body circle plus footprint_margin
+    # m the MPC's circles exceed the env's: they cover the chassis (0.58 x 0.39 m) from +-0.18 m,
+    # whose corners the env's 0.2 m circles leave out
+    footprint_margin: float = 0.035
     r_h: float = 0.3  # human circle radius (m)
     d_s: float = 0.1  # safety margin (m)
     r_obs: float = 0.025  # obstacle point radius: half the grid resolution (m)
     rope_clearance: float = 0.05  # rope segment to obstacle point, besides r_obs (m)
+
+    def for_robot(self, robot: RobotConfig) -> "RobotGeometry":
+        """This geometry on the env's ``robot``: its fixed point and body circles, the circles
+        grown by footprint_margin (rounded to the nanometre, so that 0.2 + 0.035 m is 0.235 m)."""
+        return dataclasses.replace(self, d_cf=robot.d_cf, circle_offset=robot.body_circle_offset,
+                                   r_d=round(robot.body_circle_radius + self.footprint_margin, 9))
 
 
 @dataclass(frozen=True)
@@ -179,53 +193,19 @@ class IdentificationParams:
 
 @dataclass(frozen=True)
 class MPCConfig:
-    """configs/mpc.yaml: one `geometry` section, shared by both stages."""
+    """configs/mpc.yaml: one `geometry` section, shared by both stages; then the stages, the
+    identification and the controller's parts."""
 
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
     human: HumanPlannerParams = field(default_factory=HumanPlannerParams)
     robot: RobotMPCParams = field(default_factory=RobotMPCParams)
     identification: IdentificationParams = field(default_factory=IdentificationParams)
-
-
-def _build(cls: type, data: Any, where: str) -> Any:
-    """Dataclass from a mapping, recursing into dataclass fields; names bad keys."""
-    if not isinstance(data, dict):
-        raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    defaults = cls()
-    kwargs: dict[str, Any] = {}
-    for key, value in data.items():
-        if key not in fields:
-            raise ValueError(f"{where}.{key}: unknown key (known: {sorted(fields)})")
-        default = getattr(defaults, key)
-        name = f"{where}.{key}"
-        if dataclasses.is_dataclass(default):
-            kwargs[key] = _build(type(default), value, name)
-        elif isinstance(default, tuple):
-            if not isinstance(value, (list, tuple)) or len(value) != len(default):
-                raise ValueError(f"{name}: expected a list of {len(default)} numbers")
-            kwargs[key] = tuple(_number(v, name) for v in value)
-        elif isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise ValueError(f"{name}: expected true or false")
-            kwargs[key] = value
-        elif isinstance(default, int):
-            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-                raise ValueError(f"{name}: expected a positive integer")
-            kwargs[key] = value
-        elif isinstance(default, float):
-            kwargs[key] = _number(value, name)
-        else:
-            if not isinstance(value, type(default)):
-                raise ValueError(f"{name}: expected {type(default).__name__}")
-            kwargs[key] = value
-    return cls(**kwargs)
-
-
-def _number(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{name}: expected a finite number, got {value!r}")
-    return float(value)
+    # the controller's parts (loop_params.py)
+    route: RouteParams = field(default_factory=RouteParams)
+    guidance: GuidanceParams = field(default_factory=GuidanceParams)
+    safe_stop: SafeStopParams = field(default_factory=SafeStopParams)
+    shield: ShieldParams = field(default_factory=ShieldParams)
+    arrival: ArrivalParams = field(default_factory=ArrivalParams)
 
 
 def stage_1_robot_limits(robot: RobotMPCParams) -> tuple[float, float, float, float]:
@@ -237,14 +217,18 @@ def stage_1_robot_limits(robot: RobotMPCParams) -> tuple[float, float, float, fl
 
 def load_mpc_config(path: str | Path) -> MPCConfig:
     """Read an MPC YAML config (SI units, angles in radians)."""
-    with open(path, encoding="utf-8") as fh:
-        data = yaml.safe_load(fh) or {}
+    data = read_yaml(path)
     for stage in ("human", "robot"):
         if isinstance(data.get(stage), dict) and "geometry" in data[stage]:
             raise ValueError(f"mpc.{stage}.geometry: set the shared top-level `geometry` instead")
+    footprint = sorted({"d_cf", "circle_offset", "r_d"} & set(data.get("geometry") or {}))
+    if footprint:
+        raise ValueError(f"mpc.geometry.{footprint[0]}: the robot's footprint is configs/env.yaml's robot section "
+                         "(d_cf, body_circle_offset, body_circle_radius); set footprint_margin here")
     if isinstance(data.get("human"), dict) and "robot_limits" in data["human"]:
         raise ValueError("mpc.human.robot_limits: set the robot section's vx_min, vx_max, vy_max, omega_max instead")
-    cfg = _build(MPCConfig, data, "mpc")
+    # integer fields without a declared range (iteration caps, horizons, counts) are >= 1
+    cfg = build(MPCConfig, data, "mpc.", implicit={int: Range(ge=1)})
     return dataclasses.replace(
         cfg,
         human=dataclasses.replace(cfg.human, geometry=cfg.geometry, robot_limits=stage_1_robot_limits(cfg.robot)),

@@ -30,6 +30,8 @@ import casadi as ca
 import numpy as np
 from scipy.spatial import cKDTree
 
+from guide_env.geometry import body_circles_batch, wrap_angle
+
 from .params import RobotGeometry, RobotMPCParams
 from .solver import ipopt_solver
 
@@ -61,16 +63,7 @@ def inflate(radius: float, spacing: float) -> float:
 
 def body_circles(xd: np.ndarray, theta: np.ndarray, geom: RobotGeometry) -> np.ndarray:
     """Centres of the two robot circles, shape (..., 2, 2): [front, rear]."""
-    e = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-    off = geom.circle_offset * e
-    return np.stack([xd + off, xd - off], axis=-2)
-
-
-def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points p (n, 2) to the segment a-b (each (2,))."""
-    ab = b - a
-    t = np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+    return body_circles_batch(xd, theta, geom.circle_offset)
 
 
 def select_obstacles(
@@ -185,7 +178,7 @@ class RobotMPC:
         u_prev = np.zeros(3) if u_prev is None else finite_array(u_prev, (3,), "u_prev")
         # keep the reference yaw on the branch of the current yaw (the cost is wrap-free,
         # but the warm start and the returned angles stay continuous this way)
-        ref[:, 2] = x0[2] + np.unwrap((ref[:, 2] - x0[2] + np.pi) % (2 * np.pi) - np.pi)
+        ref[:, 2] = x0[2] + np.unwrap(wrap_angle(ref[:, 2] - x0[2]))
 
         stop = np.asarray(braking_pose(x0, u_prev, p.accel_max), dtype=float).ravel()
         anchors = np.vstack([ref, x0, stop])

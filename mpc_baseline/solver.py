@@ -9,6 +9,15 @@ first build of stage 1 takes about a minute. Every use touches a library; a buil
 those unused for CACHE_DAYS (each changed problem leaves a ~5 MB one behind). Without a
 working C compiler the solver falls back to the virtual machine with a warning: slower,
 same results.
+
+Ctrl-C: CasADi checks for a signal inside IPOPT's callbacks and, when Python's handler raises
+KeyboardInterrupt there, catches it, logs `KeyboardInterruptException` and returns the status
+`NonIpopt_Exception_Thrown`, which the MPC would count as a failed plan and go on. `Solver`
+keeps the signal from CasADi for the length of a solve (a handler that notes it) and raises it
+again once the solve returns, so Ctrl-C ends a run as anywhere else, a solve later at most.
+
+`PlanFailed` is the one exception a stage raises for "no plan this time": a solver failure or
+a documented degenerate input. The controller catches it, and only it, where it plans.
 """
 
 from __future__ import annotations
@@ -18,8 +27,10 @@ import fcntl
 import hashlib
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -30,6 +41,58 @@ from .params import IpoptOptions
 
 CFLAGS = ("-O1", "-fPIC", "-shared")  # -O1: -O2 compiles 1.6x longer for no measurable gain
 CACHE_DAYS = 30
+
+
+class PlanFailed(Exception):
+    """A stage has no plan this time: its solver failed (``status``, IPOPT's or the stage's), or
+    its inputs are one of its documented degenerate cases. ``solve_time_s``: wall time spent."""
+
+    def __init__(self, status: str, solve_time_s: float | None = None) -> None:
+        super().__init__(status)
+        self.status, self.solve_time_s = status, solve_time_s
+
+
+def require(plan):
+    """``plan`` (a stage's HumanPlan or RobotPlan) if its solve succeeded, else PlanFailed with
+    its status and solve time."""
+    if not plan.success:
+        raise PlanFailed(plan.status, plan.solve_time_s)
+    return plan
+
+
+class Solver:
+    """A CasADi nlpsol that gives a Ctrl-C back: ``solver(**args)`` returns the solution,
+    ``stats()`` the last solve's statistics, as the nlpsol's own."""
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+
+    def __call__(self, **args) -> dict:
+        with _sigint_held():
+            return self.function(**args)
+
+    def stats(self) -> dict:
+        return self.function.stats()
+
+
+@contextlib.contextmanager
+def _sigint_held():
+    """Hold SIGINT back from CasADi in the block; raise it again at its end if one came (the
+    previous handler runs: Python's default raises KeyboardInterrupt). Only in the main thread
+    (Python runs handlers there alone, and CasADi's check sees no signal elsewhere) and while
+    SIGINT has a Python-level handler."""
+    previous = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
+    if previous in (None, signal.SIG_IGN):
+        yield
+        return
+    caught: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        signal.raise_signal(signal.SIGINT)
 
 
 def ipopt_options(opts: IpoptOptions) -> dict:
@@ -59,11 +122,11 @@ def ipopt_options(opts: IpoptOptions) -> dict:
     return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
 
 
-def ipopt_solver(name: str, nlp: dict, opts: IpoptOptions) -> ca.Function:
+def ipopt_solver(name: str, nlp: dict, opts: IpoptOptions) -> Solver:
     """`ca.nlpsol(name, "ipopt", nlp)`, from compiled C when `opts.compiled` and a compiler work."""
     options = ipopt_options(opts)
     library = _compiled(nlp, options) if opts.compiled else None
-    return ca.nlpsol(name, "ipopt", nlp if library is None else str(library), options)
+    return Solver(ca.nlpsol(name, "ipopt", nlp if library is None else str(library), options))
 
 
 def cache_dir() -> Path:

@@ -78,11 +78,28 @@ def test_a_torn_last_line_is_cut_and_its_episode_runs_again(tmp_path, capsys) ->
     assert all(not d["metrics"]["success"] and math.isnan(d["metrics"]["time_to_goal"]) for d in lines)
 
 
-@pytest.mark.parametrize("bad", [["--controllers", "nope"], ["--controllers", "ppo:/no/such/folder"]])
-def test_bad_controllers_fail_before_any_episode(tmp_path, capsys, bad) -> None:
-    out = tmp_path / "eval"
-    assert evaluate.main([*bad, "--scenario", "corridor", "--episodes", "1", "--out", str(out)]) == 2
-    assert "error:" in capsys.readouterr().err and not (out / "episodes.jsonl").exists()
+@pytest.mark.parametrize("bad, message", [
+    (["--controllers", "nope"], "unknown controller 'nope'"),
+    (["--controllers", "ppo:/no/such/folder"], "/no/such/folder"),
+    (["--controllers", "stand,ppo:EMPTY"], "lacks model.zip"),  # a folder, but no policy in it
+    (["--scenario", "corridr"], "corridr"),
+    (["--out", "FILE"], "is a file"),
+    (["--out", "FILE/sub"], "cannot be made a folder"),
+])
+def test_bad_arguments_fail_in_the_parent_before_any_episode(tmp_path, capsys, monkeypatch, bad, message) -> None:
+    def no_workers(*args, **kwargs):
+        raise AssertionError("a worker pool started")
+
+    monkeypatch.setattr(evaluate.mp, "get_context", no_workers)
+    (tmp_path / "FILE").write_text("not a folder")
+    (tmp_path / "EMPTY").mkdir()
+    argv = {"--controllers": "stand", "--scenario": "corridor", "--out": str(tmp_path / "eval")}
+    for key, value in zip(bad[::2], bad[1::2]):
+        argv[key] = value.replace("FILE", str(tmp_path / "FILE")).replace("EMPTY", str(tmp_path / "EMPTY"))
+    assert evaluate.main([*sum(argv.items(), ()), "--episodes", "1", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and "Traceback" not in err
+    assert not (tmp_path / "eval" / "episodes.jsonl").exists()
 
 
 def test_video_replays_the_first_seeds_of_each_controller(tmp_path) -> None:

@@ -1,5 +1,7 @@
 """Map loading (ROS map_server semantics), scenarios, built-ins and wall geometry."""
 
+import re
+
 import numpy as np
 import pybullet as pb
 import pytest
@@ -43,6 +45,41 @@ def test_bad_map_files_say_why(tmp_path):
     (tmp_path / "junk.yaml").write_text("image: junk.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n")
     with pytest.raises(MapError, match="cannot be read"):
         load_map(tmp_path / "junk.yaml")
+
+
+@pytest.mark.parametrize(
+    "meta, message",
+    [
+        ({"resolution": 0.0}, r"resolution: must be > 0, got 0\.0"),
+        ({"resolution": float("nan")}, r"resolution: must be a finite number"),
+        ({"resolution": "fine"}, r"resolution: must be a number"),
+        ({"free_thresh": 1.5}, r"free_thresh: must be in \[0, 1\], got 1\.5"),
+        ({"occupied_thresh": -0.1}, r"occupied_thresh: must be in \[0, 1\]"),
+        ({"free_thresh": 0.7}, r"free_thresh: must be < occupied_thresh \(0\.65\), got 0\.7"),
+        ({"negate": 2}, r"negate: must be one of \(0, 1\), got 2"),
+        ({"mode": "raw"}, r"mode: must be one of \('trinary', 'scale'\), got 'raw'"),
+        ({"origin": [0.0]}, r"origin: must be \[x, y, yaw\]"),
+        ({"origin": [0.0, 0.0, 0.5]}, r"origin: must have yaw 0 \(a rotated origin is not supported\)"),
+        ({"origin": [0.0, "left", 0.0]}, r"origin\[1\]: must be a number"),
+        ({"image": 3}, r"image: must be a string"),
+        ({"colour": "red"}, r"colour: unknown key"),
+    ],
+)
+def test_bad_map_values_name_the_key_and_the_file(tmp_path, meta, message):
+    path = _write_map(tmp_path, [[254, 254], [254, 254]], **meta)
+    with pytest.raises(MapError, match=f"^map file {re.escape(str(path))}: {message}"):
+        load_map(path)
+
+
+def test_map_defaults_are_map_servers(tmp_path):
+    """Without negate, thresholds and mode, a map loads as map_server reads it (0.65, 0.196, trinary)."""
+    from PIL import Image
+
+    Image.fromarray(np.array([[254, 205, 0]], dtype=np.uint8)).save(tmp_path / "m.pgm")
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 1\norigin: [1, 2]\n")
+    g = load_map(tmp_path / "m.yaml")
+    assert g.free.tolist() == [[True, False, False]] and g.occupied.tolist() == [[False, False, True]]
+    assert g.resolution == 1.0 and g.origin == (1.0, 2.0)
 
 
 def test_save_and_load_round_trip(tmp_path):

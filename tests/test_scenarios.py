@@ -7,9 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 import guide_env.scenarios as scenarios
-from guide_env.config import EnvConfig
+from guide_env.config import ConfigError, EnvConfig
 from guide_env.maps import MapError
 from guide_env.planning import PlannerParams, ReferencePath, plan_reference_path
 from guide_env.scenarios import BUILTINS, SCENARIO_DIR, Scenario, _builtin, check_scenario, load_scenario, random_office
@@ -117,3 +118,62 @@ def test_check_scenario_rejects_a_start_within_the_human_radius_of_a_wall() -> N
         check_scenario(Scenario("corridor", grid, (2.0, 1.22, 0.0), (12.0, 1.75)))
     with pytest.raises(MapError, match="robot_start"):
         check_scenario(Scenario("corridor", grid, (2.0, 1.75, 0.0), (12.0, 1.75), robot_start=(3.0, 0.5, 0.0)))
+
+
+def test_check_scenario_keeps_every_robot_body_circle_its_radius_off_the_walls() -> None:
+    """A robot_start whose centre is free but whose body circles reach 0.05 m into the wall is an
+    error (it used to load and end at step 1 as a collision); one a radius clear loads."""
+    grid, _ = _builtin("corridor")  # free space y in [1.0, 2.5]
+    r = EnvConfig().robot.body_circle_radius
+    assert check_scenario(Scenario("corridor", grid, (2.0, 1.75, 0.0), (12.0, 1.75), robot_start=(4.0, 1.0 + r + 0.05, 0.0)))
+    with pytest.raises(MapError, match=r"robot_start \(4\.0, 1\.15, 0\.0\) puts a body circle 0\.1\d m from a wall, "
+                                       r"closer than its radius 0\.2 m"):
+        check_scenario(Scenario("corridor", grid, (2.0, 1.75, 0.0), (12.0, 1.75), robot_start=(4.0, 1.0 + r - 0.05, 0.0)))
+    # turned across the corridor, the front circle reaches the far wall
+    with pytest.raises(MapError, match="robot_start .* body circle"):
+        check_scenario(Scenario("corridor", grid, (2.0, 1.75, 0.0), (12.0, 1.75), robot_start=(4.0, 2.2, np.pi / 2)))
+
+
+def test_check_scenario_rejects_a_robot_start_overlapping_the_person() -> None:
+    """A body circle closer to human_start than human radius + body circle radius (0.5 m) is an error."""
+    grid, _ = _builtin("corridor")
+    cfg = EnvConfig()
+    reach = cfg.human.radius + cfg.robot.body_circle_radius + cfg.robot.body_circle_offset  # centre to centre
+    ok = Scenario("corridor", grid, (2.0, 1.75, 0.0), (12.0, 1.75), robot_start=(2.0 + reach + 0.01, 1.75, 0.0))
+    assert check_scenario(ok) is ok
+    with pytest.raises(MapError, match=r"robot_start .* overlaps the human: a body circle is 0\.4\d m from human_start, "
+                                       r"closer than 0\.5 m"):
+        check_scenario(Scenario("corridor", grid, (2.0, 1.75, 0.0), (12.0, 1.75), robot_start=(2.0 + reach - 0.05, 1.75, 0.0)))
+
+
+def test_a_scenario_file_with_a_robot_start_in_a_wall_does_not_load(tmp_path: Path) -> None:
+    body = {"map": str(SCENARIO_DIR / "corridor_map.yaml"), "human_start": [2.0, 1.75, 0.0], "goal": [12.0, 1.75],
+            "robot_start": [4.0, 1.15, 0.0]}
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(body))
+    with pytest.raises(MapError, match="robot_start .* body circle"):
+        load_scenario(str(tmp_path / "s.yaml"))
+    body["robot_start"] = [4.0, 1.75, 0.0]
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(body))
+    assert load_scenario(str(tmp_path / "s.yaml")).robot_start == (4.0, 1.75, 0.0)
+
+
+def test_an_unknown_scenario_name_lists_the_builtins_before_drawing_anything(monkeypatch: pytest.MonkeyPatch) -> None:
+    drawn: list[int] = []
+    monkeypatch.setattr(scenarios, "random_office", lambda seed: drawn.append(seed))
+    for name in ("corridr", "random_ofice", "random_office2"):
+        with pytest.raises(MapError, match=rf"scenario '{name}': unknown scenario \(built-ins: corridor, l_turn, doorway, "
+                                           r"paper_route, random_office\[:SEED\]; else the path of a scenario YAML\)"):
+            load_scenario(name)
+    assert drawn == []
+    assert scenarios.scenario_problem("random_office:12") is None and scenarios.scenario_problem("doorway") is None
+    assert scenarios.scenario_problem(str(SCENARIO_DIR / "hairpin.yaml")) is None
+
+
+def test_an_unknown_scenario_name_is_a_config_error_at_make_not_a_map_to_skip() -> None:
+    """gym.make (as the training scenario mix calls it) names the key: the mix retries a MapError
+    (an office with no route) 50 times, and must not take a typo for one."""
+    import gymnasium as gym
+
+    with pytest.raises(ConfigError, match=r"^scenario: unknown scenario") as e:
+        gym.make("GuideDog-v0", scenario="corridr")
+    assert not isinstance(e.value, MapError)

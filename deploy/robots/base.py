@@ -9,6 +9,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from types import TracebackType
 
+from guide_env.geometry import wrap_float
+
 Clock = Callable[[], float]
 
 
@@ -142,21 +144,15 @@ class PlanarOdometry:
     def update(self, t: float, yaw_measured: float, vx: float, vy: float) -> None:
         if self._yaw0 is None:
             self._yaw0 = yaw_measured
-        yaw = wrap_angle(yaw_measured - self._yaw0)
+        yaw = wrap_float(yaw_measured - self._yaw0)
         if self._last is not None:
             t0, yaw_prev, vx0, vy0 = self._last
             dt = t - t0
             if 0.0 < dt <= self._max_dt_s:
                 # trapezoid in velocity, midpoint in heading
-                heading = yaw_prev + 0.5 * wrap_angle(yaw - yaw_prev)
+                heading = yaw_prev + 0.5 * wrap_float(yaw - yaw_prev)
                 ux, uy = 0.5 * (vx + vx0), 0.5 * (vy + vy0)
                 self.x += (ux * math.cos(heading) - uy * math.sin(heading)) * dt
                 self.y += (ux * math.sin(heading) + uy * math.cos(heading)) * dt
         self.yaw = yaw
         self._last = (t, yaw, vx, vy)
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap to (-pi, pi]."""
-    wrapped = math.remainder(angle, math.tau)
-    return math.pi if wrapped == -math.pi else wrapped

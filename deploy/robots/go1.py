@@ -17,6 +17,8 @@ from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
 
+from guide_env.geometry import wrap_float
+
 from .base import (
     STAND,
     Clock,
@@ -25,7 +27,6 @@ from .base import (
     RobotError,
     RobotState,
     VelocityCommand,
-    wrap_angle,
 )
 
 log = logging.getLogger(__name__)
@@ -183,7 +184,7 @@ class Go1Robot(Robot):
         state = RobotState(
             x=c * dx + s * dy,
             y=-s * dx + c * dy,
-            yaw=wrap_angle(yaw_measured - yaw0),
+            yaw=wrap_float(yaw_measured - yaw0),
             vx=raw.velocity[0],
             vy=raw.velocity[1],
             yaw_rate=raw.yawSpeed,

@@ -20,7 +20,7 @@ import numpy as np
 
 from guide_env.controller import ScenarioInfo
 from guide_env.env import GuideEnv
-from guide_env.robot import fixed_point
+from guide_env.geometry import fixed_point
 from guide_env.sensors import detect_human, localize
 
 from .base import Clock, Robot, RobotError, RobotState, check_velocity

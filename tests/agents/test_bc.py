@@ -15,7 +15,8 @@ import guide_env  # noqa: F401
 from agents.demos import Job, concat, run_episode
 from agents.imitation import behaviour_clone, r2_score
 from agents.learned import PolicyController
-from agents.ppo import BCRegularisedPPO, save_policy, set_obs_stats
+from agents.ppo.algorithm import BCRegularisedPPO, set_obs_stats
+from agents.ppo.saving import save_policy
 
 
 def test_bc_clones_the_expert_on_corridor(tmp_path):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import textwrap
 
 import gymnasium as gym
@@ -11,7 +13,9 @@ import pytest
 import guide_env  # noqa: F401
 import train
 from agents.learned import PolicyController
-from agents.ppo import BCRegularisedPPO, checkpoint_dirs
+from agents.ppo.algorithm import BCRegularisedPPO
+from agents.ppo.callbacks import TrainingCallback
+from agents.ppo.saving import checkpoint_dirs
 from agents.registry import make_controller
 
 TINY = textwrap.dedent("""
@@ -72,9 +76,11 @@ def test_every_stage_then_resume(tmp_path):
 
 
 def test_ctrl_c_saves_and_resume_continues(tmp_path, monkeypatch):
-    """Ctrl-C mid-rollout saves under the last consistent step count; --resume goes on from it."""
-    from agents.ppo import TrainingCallback
+    """SIGINT mid-rollout saves under the last consistent step count; --resume goes on from it.
 
+    With one env (TINY's n_envs) the env runs in the trainer's process: its factory once set
+    SIGINT to ignored there, and Ctrl-C was ignored to the end of training.
+    """
     cfg = tmp_path / "tiny.yaml"
     cfg.write_text(TINY.replace("rounds: 1", "rounds: 0"))
     out = tmp_path / "run"
@@ -85,7 +91,7 @@ def test_ctrl_c_saves_and_resume_continues(tmp_path, monkeypatch):
 
     def interrupt(self):
         if self.model.num_timesteps >= 100:
-            raise KeyboardInterrupt
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C, as the terminal sends it
         return plain(self)
 
     monkeypatch.setattr(TrainingCallback, "_on_step", interrupt)

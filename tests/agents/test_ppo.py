@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
 import torch
 import yaml
+from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from agents.ppo import BCRegularisedPPO, ScenarioMixEnv, load_train_config, ppo_kwargs
+import train
+from agents.ppo.algorithm import BCRegularisedPPO
+from agents.ppo.config import load_train_config, ppo_kwargs
+from agents.ppo.scenario_mix import ScenarioMixEnv, _env_thunk
 
 CONFIG = "configs/ppo.yaml"
 
@@ -41,8 +47,46 @@ def test_shipped_config_parses_with_zoo_schedules():
 ])
 def test_bad_config_is_named(tmp_path, edit, match):
     with pytest.raises(ValueError, match=match):
-        cfg = load_train_config(_write(tmp_path, edit))
-        ppo_kwargs(cfg.ppo)
+        load_train_config(_write(tmp_path, edit))
+
+
+@pytest.mark.parametrize("text, message", [
+    ("GuideDog-v0: {n_timesteps: 10\n", "not valid YAML"),
+    ("GuideDog-v0: {n_timesteps: 10, n_steps: abc}\n", "GuideDog-v0.n_steps: must be a number, got 'abc'"),
+    ("GuideDog-v0: {n_timesteps: 10, learning_rate: lin_abc}\n", "GuideDog-v0.learning_rate: must be a number > 0 or lin_NUMBER"),
+    ("GuideDog-v0: {n_timesteps: 10, normalize: {clip_obz: 1}}\n", "GuideDog-v0.normalize: has unknown keys ['clip_obz']"),
+    ("GuideDog-v0: {n_timesteps: 10, env_kwargs: {episode: {time_limit: abc}}}\n", "env_kwargs.episode.time_limit"),
+    ("GuideDog-v0: {n_steps: 64}\n", "lacks required keys ['n_timesteps']"),
+    ("GuideDog-v0: {n_timesteps: 10}\ndagger: {beta: 2}\n", "dagger.beta: must be in [0, 1]"),
+    ("GuideDog-v0: {n_timesteps: 10}\ndemos: {expert: mcp}\n", "demos.expert: must be a controller"),
+])
+def test_train_py_names_a_bad_config_without_a_traceback(tmp_path, capsys, text, message):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    assert train.main(["--config", str(path), "--out", str(tmp_path / "run"), "--stage", "ppo"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and "Traceback" not in err
+
+
+def test_zoo_values_reach_ppo_as_given():
+    """Keys the section leaves out are not passed (SB3's defaults); numbers and schedules are."""
+    cfg = load_train_config(CONFIG)
+    kw = ppo_kwargs(cfg.ppo)
+    assert set(kw) == {"n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learning_rate", "clip_range",
+                       "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs"}
+    assert kw["n_steps"] == 1024 and isinstance(kw["n_steps"], int) and kw["clip_range"] == 0.2
+
+
+def test_only_worker_envs_ignore_ctrl_c():
+    """A subprocess worker leaves SIGINT to the trainer; the trainer's own env (--n-envs 1) must not take it."""
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        for worker, expected in ((False, before), (True, signal.SIG_IGN)):
+            env = _env_thunk(["corridor"], (0, 10), {}, 1, False, worker)()
+            env.close()
+            assert signal.getsignal(signal.SIGINT) == expected
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def test_scenario_mix_draws_training_scenarios_and_seeds():
@@ -82,6 +126,22 @@ def test_bc_term_decays_and_pulls_toward_the_demos():
     model.num_timesteps = 5000
     assert model.bc_lambda() == 0.0
     env.close()
+
+
+def test_without_demos_the_update_is_sb3s():
+    """The train() override is SB3's PPO update to the bit when the BC term is off."""
+    def trained(cls):
+        env = VecNormalize(DummyVecEnv([lambda: ScenarioMixEnv(["corridor"], (0, 10), {"episode": {"time_limit": 2.0}})]),
+                           norm_obs=True, norm_reward=False)
+        model = cls("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=2, seed=0, device="cpu",
+                    learning_rate=1e-3, policy_kwargs={"net_arch": [16]})
+        model.set_logger(Logger(folder=None, output_formats=[]))
+        model.learn(128)
+        env.close()
+        return model.policy.state_dict()
+
+    ours, sb3 = trained(BCRegularisedPPO), trained(PPO)
+    assert ours.keys() == sb3.keys() and all(torch.equal(ours[k], sb3[k]) for k in ours)
 
 
 def test_scenario_mix_redraws_a_seed_without_a_feasible_path(monkeypatch):

@@ -13,6 +13,7 @@ from agents.ppo import ScenarioMixEnv
 from agents.shield import FRACTIONS, BrakingShield
 from guide_env.config import EnvConfig
 from guide_env.controller import ScenarioInfo
+from guide_env.geometry import body_circles
 from guide_env.robot import KinematicLaikago
 from guide_env.scenarios import load_scenario
 from mpc_baseline.params import RobotGeometry
@@ -39,7 +40,7 @@ def _drive(shield: BrakingShield, pose: np.ndarray, command: np.ndarray, steps: 
         v = v + np.clip(target - v, -shield.step_change, shield.step_change)
         c, s = math.cos(pose[2]), math.sin(pose[2])
         pose = pose + DT * np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
-        centres = shield._centres(np.array(complex(pose[0], pose[1])), np.exp(1j * np.array(pose[2])))
+        centres = body_circles(pose[0], pose[1], pose[2], shield.offset)
         least = min(least, float(shield.grid.clearance(centres).min()))
     return pose, least
 

@@ -3,6 +3,7 @@ the sensor adapter and the command line's argument errors."""
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import json
 import math
@@ -14,6 +15,7 @@ import pytest
 import deploy.run as run_mod
 from deploy.hil import SimFcd
 from deploy.robots import RobotState, make_robot
+from deploy.robots.sim import SimConfig, SimRobot
 from deploy.run import RunConfig, jitter_stats, parse_fcd, run
 from deploy.sensors import FcdReading, MissingPerception, SensorAdapter, SimPerception
 
@@ -96,6 +98,36 @@ def test_sensor_adapter_places_odometry_on_the_map_and_reads_the_fcd():
         assert len(m.lidar) == cfg.sensors.lidar_beams
     finally:
         robot.close()
+
+
+@pytest.mark.parametrize("scenario", ["corridor", "l_turn"])
+def test_hardware_gets_the_sims_scenario_and_start_without_a_simulator(scenario, monkeypatch):
+    sim_config = SimConfig(scenario, seed=3, overrides={"traction": "fcd"})
+    sim = SimRobot(sim_config)
+    try:
+        expected, pose = sim.info, sim.env.robot.pose()
+    finally:
+        sim.close()
+    info, start = run_mod.scenario_start(sim_config)
+    assert info.name == expected.name and info.dt == expected.dt and info.config == expected.config
+    np.testing.assert_array_equal(info.goal, expected.goal)
+    np.testing.assert_array_equal(info.reference_path.points, expected.reference_path.points)
+    assert start == pytest.approx(pose, abs=1e-9)
+
+    class Built(Exception):
+        pass
+
+    def no_sim(*args, **kwargs):
+        raise AssertionError("a SimRobot was started")
+
+    def robot(*args, **kwargs):
+        raise Built  # the scenario is read by now
+
+    monkeypatch.setattr(run_mod, "SimRobot", no_sim)
+    monkeypatch.setattr(run_mod, "make_robot", robot)
+    with pytest.raises(Built), contextlib.ExitStack() as stack:
+        cfg = RunConfig(robot="laikago", fcd="serial:/dev/null", scenario=scenario, seed=3)
+        run_mod._build(cfg, {"traction": "fcd"}, run_mod.LoopClock(1.0), object(), stack)
 
 
 def test_hardware_without_perception_says_what_to_provide():

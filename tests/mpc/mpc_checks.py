@@ -1,13 +1,27 @@
-"""Shared helpers for the MPC tests: obstacle maps and plan checks (not a conftest, so the
-name cannot clash with other test folders)."""
+"""Shared helpers for the MPC tests: obstacle maps, plan checks and the controller's parts on a
+scenario (not a conftest, so the name cannot clash with other test folders)."""
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import numpy as np
 
+from guide_env.controller import ScenarioInfo
+from guide_env.geometry import point_segment_distance
+from guide_env.maps import OccupancyGrid
+from guide_env.planning import ReferencePath
+from mpc_baseline.arrival import Arrival
+from mpc_baseline.controller import DEFAULT_CONFIG
 from mpc_baseline.human_planner import HumanPlan, next_state, walking_speed
-from mpc_baseline.params import HumanPlannerParams
-from mpc_baseline.robot_mpc import body_circles, point_segment_distance
+from mpc_baseline.loop_params import RouteParams
+from mpc_baseline.params import HumanPlannerParams, MPCConfig, RobotGeometry, load_mpc_config
+from mpc_baseline.robot_mpc import RobotMPC, body_circles
+from mpc_baseline.route import MapPoints, Route, path_planner_params
+from mpc_baseline.safe_stop import SafeStop
+from mpc_baseline.sight import SightPose
+from mpc_baseline.stages import RobotStage, cached_solver, planner_params
 
 SUBJECTS = {"H1": (0.0105, -0.0290), "H2": (0.0278, 0.0444)}
 TOL = 1e-4
@@ -75,3 +89,59 @@ def check_plan(
             assert np.linalg.norm(all_points - c, axis=1).min() >= r_d - slack[k] - TOL
         xf = plan.xd[k] - g.d_cf * eth[k]
         assert point_segment_distance(all_points, plan.xh[k], xf).min() >= r_rope - slack[k] - TOL
+
+
+@dataclass
+class Scene:
+    """A scenario as the controller's parts see it after an env reset: the map, the reference
+    path, the goal, the env config and stage 1's parameters for its traction."""
+
+    info: ScenarioInfo
+    config: MPCConfig
+    hp: HumanPlannerParams
+    geometry: RobotGeometry  # the MPC's, with the robot's own d_cf
+
+    @property
+    def grid(self) -> OccupancyGrid:
+        return self.info.grid
+
+    @property
+    def path(self) -> ReferencePath:
+        return self.info.reference_path
+
+    def route(self, route: RouteParams | None = None, s_h: float = 0.0) -> Route:
+        cfg = self.info.config
+        return Route(self.grid, self.path, np.asarray(self.info.goal, float), route or self.config.route,
+                     path_planner_params(cfg), cfg.robot.d_cf, {"path_replans": 0, "path_replan_failures": 0}, s_h)
+
+    def sight(self) -> SightPose:
+        return SightPose(self.grid, self.path, self.geometry, self.hp, self.config.safe_stop, self.config.route)
+
+    def arrival(self, goal: np.ndarray | None = None) -> Arrival:
+        goal = np.asarray(self.info.goal, float) if goal is None else goal
+        return Arrival(self.grid, goal, self.info.config.episode.goal_tolerance, self.geometry, self.config.arrival)
+
+    def stage2(self) -> RobotStage:
+        mpc = cached_solver(RobotMPC, dataclasses.replace(self.config.robot, accel_max=tuple(self.info.config.robot.accel_max)))
+        return RobotStage(mpc, MapPoints(self.grid, self.geometry, self.config.route), [])
+
+    def safe_stop(self, route: Route) -> SafeStop:
+        stats = {"robot_failures": 0, "solver_failures": 0, "routed_stops": 0}
+        sight = SightPose(self.grid, route.path, self.geometry, self.hp, self.config.safe_stop, self.config.route)
+        return SafeStop(self.grid, self.geometry, self.hp, self.config.safe_stop, route, sight, self.arrival(),
+                        self.stage2(), stats)
+
+
+def scene(scenario: str, seed: int = 0, **env_kwargs) -> Scene:
+    """The Scene of ``scenario`` reset with ``seed`` (configs/mpc.yaml's settings)."""
+    import gymnasium as gym
+
+    import guide_env  # noqa: F401  (registers GuideDog-v0)
+
+    env = gym.make("GuideDog-v0", scenario=scenario, **env_kwargs)
+    _, reset_info = env.reset(seed=seed)
+    env.close()
+    info = reset_info["scenario"]
+    config = load_mpc_config(DEFAULT_CONFIG)
+    hp = planner_params(config, info.config, config.guidance)
+    return Scene(info, config, hp, dataclasses.replace(hp.geometry, d_cf=info.config.robot.d_cf))

@@ -6,6 +6,7 @@ import pytest
 from mpc_checks import SUBJECTS, check_plan, robot_step_excess, wall
 from mpc_baseline.human_planner import HumanMotionPlanner, next_state
 from mpc_baseline.params import HumanPlannerParams
+from mpc_baseline.solver import PlanFailed
 
 P = HumanPlannerParams()
 
@@ -180,6 +181,17 @@ def test_bad_inputs_raise(planner):
         planner.plan(np.zeros(2), np.array([1.3, 0]), 0.0, 5.0, 2, ref, np.zeros((0, 2)), alpha, beta)
     with pytest.raises(ValueError, match="xh0"):
         planner.plan(np.array([np.nan, 0]), np.array([1.3, 0]), 0.0, 5.0, 0, ref, np.zeros((0, 2)), alpha, beta)
+
+
+def test_a_human_on_the_fixed_point_is_a_failed_plan(planner):
+    """The documented degenerate input: an estimate on the robot's fixed point leaves no rope
+    direction to plan from; PlanFailed (which the controller counts as a failed plan), not a
+    ValueError (a bug, which propagates)."""
+    alpha, beta = SUBJECTS["H1"]
+    xd = np.array([P.geometry.d_cf, 0.0])  # its fixed point at the origin, where the human is
+    with pytest.raises(PlanFailed, match="fixed point"):
+        planner.plan(np.zeros(2), xd, 0.0, 5.0, 0, np.zeros((P.N + 1, 2)), np.zeros((0, 2)), alpha, beta)
+    assert not issubclass(PlanFailed, ValueError)
 
 
 def test_robot_reference_interpolates_plan(planner):

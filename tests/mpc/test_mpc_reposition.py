@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from guide_env.geometry import point_segment_distance
 from guide_env.scenarios import _Canvas
 from mpc_baseline.reposition import robot_route
-from mpc_baseline.robot_mpc import point_segment_distance
 
 
 def corridor_with_door():

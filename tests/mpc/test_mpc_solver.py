@@ -44,3 +44,43 @@ def test_no_compiler_falls_back_with_a_warning(tmp_path, monkeypatch):
         mpc = robot_mpc(True)
     assert plan_before_wall(mpc).success
     assert not list((tmp_path / "casadi").glob("*.so"))
+
+
+# a solve loop on an NLP slow enough (~0.3 s a solve) that a signal lands inside IPOPT
+_SOLVE_LOOP = """
+import signal, sys
+import casadi as ca
+from mpc_baseline.params import IpoptOptions
+from mpc_baseline.solver import ipopt_solver
+signal.signal(signal.SIGINT, signal.default_int_handler)  # a background shell may have it ignored
+x = ca.SX.sym("x", 400)
+nlp = {"x": x, "f": ca.sum1(100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2), "g": ca.sum1(x ** 2)}
+solver = ipopt_solver("slow", nlp, IpoptOptions(max_iter=3000, warm_start=False, compiled=False))
+print("solving", flush=True)
+while True:
+    solver(x0=[-1.2] * 400, lbg=0, ubg=400)
+    print(solver.stats()["return_status"], flush=True)
+"""
+
+
+def test_ctrl_c_inside_a_solve_raises_keyboard_interrupt():
+    """CasADi catches a KeyboardInterrupt raised inside IPOPT's callbacks and reports a failed
+    solve; the wrapper raises it again, so a process that gets SIGINT mid-solve ends."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    child = subprocess.Popen([sys.executable, "-c", _SOLVE_LOOP], cwd=root, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "solving"
+        time.sleep(1.0)  # a few solves in
+        os.kill(child.pid, signal.SIGINT)
+        out, err = child.communicate(timeout=60)
+    finally:
+        child.kill()
+    assert child.returncode != 0 and "KeyboardInterrupt" in err, (out, err)
+    assert "NonIpopt_Exception_Thrown" not in out  # CasADi never saw the signal

@@ -1,0 +1,106 @@
+"""Closed-loop settings of the MPC controller, one dataclass a part (SI units).
+
+configs/mpc.yaml holds them under `route`, `guidance`, `safe_stop`, `shield` and `arrival`,
+with these defaults (tests/mpc/test_mpc_params.py checks that the two agree).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+def _check(section: str, obj: object, at_least_one: tuple[str, ...] = (), positive: tuple[str, ...] = ()) -> None:
+    """ValueError naming the first field (as mpc.yaml's key) out of its range."""
+    for name in at_least_one:
+        if getattr(obj, name) < 1:
+            raise ValueError(f"mpc.{section}.{name} must be >= 1, got {getattr(obj, name)}")
+    for name in positive:
+        if not getattr(obj, name) > 0:
+            raise ValueError(f"mpc.{section}.{name} must be > 0, got {getattr(obj, name)}")
+
+
+@dataclass(frozen=True)
+class RouteParams:
+    """The reference path and the map as the controller uses them (`Route`, `MapPoints`)."""
+
+    replan_deviation: float = 0.5  # m: a person this far from the path gets a new one ...
+    replan_interval: float = 2.0  # ... at most once per this many seconds
+    # plans and reposition poses keep the robot's centre this near the reference path while
+    # more than route_free_near_goal of it is left: else the door across a corridor lures the
+    # robot in (free space a rope length from a person leaving a room) and the person then
+    # stands in the corridor between it and the way on
+    route_width: float = 1.0
+    route_free_near_goal: float = 3.0
+    plan_obstacle_radius: float = 5.0  # m: map points this near the person or robot go to stage 1 ...
+    robot_obstacle_radius: float = 1.5  # ... this near the robot to stage 2
+    human_clearance: float = 0.05  # m beyond r_h + r_d stage 2 keeps from the estimated person
+
+    def __post_init__(self) -> None:
+        _check("route", self, positive=("replan_deviation", "plan_obstacle_radius", "robot_obstacle_radius"))
+
+
+@dataclass(frozen=True)
+class GuidanceParams:
+    """Stage 1 at 5 Hz and stage 2 tracking its plan (`Guidance`)."""
+
+    plan_every: int = 4  # control steps per stage-1 plan (20 Hz / 4 = 5 Hz)
+    ref_force: float = 22.0  # N: the reference path's speed is alpha*ref_force + beta ...
+    ref_speed: tuple[float, float] = (0.25, 0.7)  # ... clipped to this range (m/s)
+    goal_extension: float = 0.3  # m the reference continues past the path's end, straight
+    max_planner_failures: int = 3  # failed plans in a row before the safe stop
+    max_robot_failures: int = 3  # failed stage-2 solves in a row before the safe stop
+    force_continuity: float = 3.0  # N: plans start from the commanded force while the load cell is this close
+    reel_margin: float = 0.03  # m the planned rope lengths keep from the reel's travel limits
+    fixed_rope_w_l: float = 1.0  # 1/N^2: w_l with a fixed string, ties K dl to dF
+    # s of a plan that must keep clear of the whole map for it to be taken; its tail beyond the
+    # first unclear step is cut off (replanning at 5 Hz rarely reaches it)
+    min_valid_plan: float = 1.2
+
+    def __post_init__(self) -> None:
+        _check("guidance", self, at_least_one=("plan_every", "max_planner_failures", "max_robot_failures"),
+               positive=("ref_force",))
+
+
+@dataclass(frozen=True)
+class SafeStopParams:
+    """The safe stop: the force eased down, the robot repositioned (`SafeStop`, `SightPose`)."""
+
+    # N/s the force drops at (over delta_F = 15 N/s: a walking person stops at once by the jerk
+    # rule; slower, they walk on until F < F_th, into the obstacle ahead) ...
+    stop_force_rate: float = 30.0
+    stop_force: float = 4.0  # N ... to this, below F_th: the person stands, the rope stays taut
+    reposition_speed: float = 0.3  # m/s ...
+    reposition_yaw_rate: float = 0.6  # ... and rad/s of the repositioning
+    # the robot repositions for a straight pull towards the farthest path point the person can
+    # walk to in a line (their disk clear by r_h + half d_s), at most this far ahead (m)
+    sight_lead: float = 2.0
+    sight_room: float = 0.1  # m of clearance beyond r_d + d_s that takes the first pose in preference order
+    reposition_tolerance: float = 0.12  # m (and rad / 2) from that pose before plans resume ...
+    reposition_timeout: float = 4.0  # s ... or after this long repositioning (plus a route's time)
+    # m the person may move (their stop takes a reaction time and a step) before that pose is
+    # chosen anew: one chosen while they still walk can lean the robot against the way on
+    retarget_distance: float = 0.2
+
+    def __post_init__(self) -> None:
+        _check("safe_stop", self, positive=("stop_force_rate", "reposition_speed", "reposition_yaw_rate"))
+
+
+@dataclass(frozen=True)
+class ShieldParams:
+    """A walking person whose estimated track over ``horizon`` (reaction delay plus the 0.2 s
+    decision step) comes within ``margin`` of a wall is stopped at once by a force drop (the
+    transition rule's jerk); then the safe stop repositions (`Shield`)."""
+
+    horizon: float = 0.5  # s
+    margin: float = 0.03  # m beyond r_h
+
+
+@dataclass(frozen=True)
+class ArrivalParams:
+    """A standing person this near the goal, with plans failing (the chain has no room beyond a
+    goal by a wall), is pulled at ``force`` straight along the rope while walking that line
+    reaches the goal before the rope is shorter than ``rope`` (`Arrival`)."""
+
+    radius: float = 1.0  # m from the goal
+    force: float = 10.0  # N, over F_th: they walk at alpha F + beta
+    rope: float = 0.8  # m from the person to the fixed point (robot contact at ~0.67 m)

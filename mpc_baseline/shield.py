@@ -1,0 +1,36 @@
+"""The MPC's shield: a walking person heading into a wall is stopped at once.
+
+Stage 1 plans against a few map points near its guess and is checked on the whole map, but
+the person walks the estimated rope line with a reaction delay, not the plan. When their
+estimated track over the shield's horizon enters the wall margin, the controller drops the
+force (the transition rule's jerk stops them at their next step) and the safe stop begins.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from guide_env.maps import OccupancyGrid
+
+from .loop_params import ShieldParams
+
+
+class Shield:
+    """The shield's test for a person of radius ``r_h`` on ``grid``."""
+
+    def __init__(self, grid: OccupancyGrid, r_h: float, params: ShieldParams | None = None) -> None:
+        self.grid, self.r_h = grid, r_h
+        self.params = params or ShieldParams()
+
+    def trips(self, human: np.ndarray, pose: np.ndarray, velocity: np.ndarray) -> bool:
+        """The person at ``human`` with the estimated velocity ``velocity`` (robot frame, the
+        observation's human_velocity) comes within r_h + margin of a wall over the horizon and is
+        getting closer to it."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        vb = np.asarray(velocity, dtype=float)
+        v = np.array([c * vb[0] - s * vb[1], s * vb[0] + c * vb[1]])
+        track = human + np.linspace(0.0, self.params.horizon, 6)[:, None] * v
+        clear = self.grid.clearance(track)
+        return bool(clear.min() < self.r_h + self.params.margin and clear[-1] < clear[0])
