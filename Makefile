@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-python test-firmware firmware bench clean
+.PHONY: setup demo test test-fast test-python test-firmware firmware bench clean
 
 setup: $(STAMP)
 
@@ -23,6 +23,10 @@ test: test-python test-firmware
 
 test-python: setup
 	$(PY) -m pytest
+
+# every Python test but those marked slow (over ~10 s each)
+test-fast: setup
+	$(PY) -m pytest -m "not slow"
 
 test-firmware:
 	$(MAKE) -C firmware/fcd test

@@ -18,8 +18,8 @@ from PIL import Image
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from guide_env.config import ConfigError, build, param, positive, read_yaml
 from guide_env.fileio import atomic_write
+from guide_env.loader import ConfigError, build, param, positive, read_yaml
 
 
 class MapError(ValueError):

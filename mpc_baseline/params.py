@@ -11,7 +11,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from guide_env.config import Range, RobotConfig, build, read_yaml
+from guide_env.config import RobotConfig
+from guide_env.loader import Range, build, read_yaml
 
 from .loop_params import ArrivalParams, GuidanceParams, RouteParams, SafeStopParams, ShieldParams
 

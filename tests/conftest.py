@@ -1,11 +1,8 @@
-import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
 WILLOW = ROOT / "configs" / "maps" / "willow" / "willow-2010-02-18-0.10.yaml"
 
 

@@ -1,6 +1,6 @@
 """The training config (``configs/ppo.yaml``): the zoo-style ``GuideDog-v0`` section and the stages'.
 
-Every section goes through ``guide_env.config.build``, the project's one loader: an unknown
+Every section goes through ``guide_env.loader.build``, the project's one loader: an unknown
 key, a value of the wrong type or outside its declared range is a ``ConfigError`` naming the
 dotted key (``GuideDog-v0.n_steps: must be a number, got 'abc'``), and so is malformed YAML.
 """
@@ -17,7 +17,8 @@ from typing import Any
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from guide_env.config import ConfigError, build, load_env_config, param, read_yaml
+from guide_env.config import load_env_config
+from guide_env.loader import ConfigError, build, param, read_yaml
 
 ENV_ID = "GuideDog-v0"
 HELD_OUT = ("paper_route",)

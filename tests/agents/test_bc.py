@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -19,6 +20,7 @@ from agents.ppo.algorithm import BCRegularisedPPO, set_obs_stats
 from agents.ppo.saving import save_policy
 
 
+@pytest.mark.slow
 def test_bc_clones_the_expert_on_corridor(tmp_path):
     torch.manual_seed(0)
     torch.set_num_threads(1)

@@ -10,6 +10,7 @@ from agents.demos import generate, load_demos, plan_jobs
 SHORT = {"episode": {"time_limit": 1.0}}
 
 
+@pytest.mark.slow
 def test_generation_on_local_ray_with_two_workers(tmp_path):
     ray = pytest.importorskip("ray")
     jobs = plan_jobs(["corridor", "l_turn"], 2, (0, 100), np.random.default_rng(1), expert="baseline", env_kwargs=SHORT)

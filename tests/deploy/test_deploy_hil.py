@@ -43,6 +43,7 @@ def check_complete(lines: list[dict]) -> tuple[dict, list[dict], dict]:
     return header, ticks, summary
 
 
+@pytest.mark.slow
 def test_hil_corridor_reaches_the_goal_and_exits_0(tmp_path):
     log = tmp_path / "hil.jsonl"
     proc = deploy("--controller", "baseline", "--robot", "sim", "--fcd", "emulator", "--scenario", "corridor",

@@ -13,7 +13,8 @@ import guide_env  # noqa: F401
 from agents.baselines import PathFollower
 from agents.video import video_path, write_episode_video, write_videos
 from guide_env.camera import HEIGHT, WIDTH, tension_color
-from guide_env.config import ConfigError, load_env_config
+from guide_env.config import load_env_config
+from guide_env.loader import ConfigError
 
 
 def _env(view: str = "chase", render_mode: str | None = "rgb_array", **kw):

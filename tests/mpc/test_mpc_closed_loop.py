@@ -82,6 +82,7 @@ def test_corridor_episode_succeeds_with_identification():
     assert np.all((ps["force"] >= 0.0) & (ps["force"] <= 40.0 + 1e-6))
 
 
+@pytest.mark.slow
 def test_hairpin_plans_a_stop_and_restart(tmp_path):
     env = gym.make("GuideDog-v0", scenario=str(write_hairpin(tmp_path)), human={"model": "paper"})
     c = no_identification()

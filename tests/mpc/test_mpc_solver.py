@@ -22,6 +22,7 @@ def plan_before_wall(mpc: RobotMPC):
     return mpc.solve(np.zeros(3), ref, wall, True, u_prev=np.array([0.3, 0.0, 0.0]))
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler")
 def test_compiled_solver_gives_the_same_plan_as_the_virtual_machine(tmp_path, monkeypatch):
     monkeypatch.setenv("GUIDEDOG_CACHE", str(tmp_path))

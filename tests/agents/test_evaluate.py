@@ -44,6 +44,7 @@ def test_tiny_run_summarises_its_episodes_and_resumes(tmp_path, capsys) -> None:
     assert len(_lines(out)) == 2
 
 
+@pytest.mark.slow
 def test_a_resume_with_another_scenario_is_refused(tmp_path, capsys) -> None:
     """corridor's episodes were once reported under l_turn (success 1.00 against l_turn's 0.50)."""
     out = tmp_path / "eval"
@@ -61,6 +62,7 @@ def test_a_resume_with_another_scenario_is_refused(tmp_path, capsys) -> None:
     assert [d["settings"]["scenario"] for d in _lines(out)] == ["l_turn"]
 
 
+@pytest.mark.slow
 def test_a_torn_last_line_is_cut_and_its_episode_runs_again(tmp_path, capsys) -> None:
     out = tmp_path / "eval"
     argv = ["--controllers", "stand", "--scenario", "corridor", "--episodes", "2", "--workers", "1",

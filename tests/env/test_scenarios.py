@@ -10,7 +10,8 @@ import pytest
 import yaml
 
 import guide_env.scenarios as scenarios
-from guide_env.config import ConfigError, EnvConfig
+from guide_env.config import EnvConfig
+from guide_env.loader import ConfigError
 from guide_env.maps import MapError
 from guide_env.planning import PlannerParams, ReferencePath, plan_reference_path
 from guide_env.scenarios import BUILTINS, SCENARIO_DIR, Scenario, _builtin, check_scenario, load_scenario, random_office

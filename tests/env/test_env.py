@@ -1,5 +1,7 @@
 """GuideDog-v0: the Gymnasium contract, determinism, input errors and a full baseline episode."""
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,10 +11,10 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import guide_env  # noqa: F401
 from agents.baselines import PathFollower
-from guide_env.config import ConfigError
+from guide_env.loader import ConfigError
 from guide_env.maps import MapError
 
-from conftest import ROOT
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

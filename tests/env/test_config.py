@@ -8,7 +8,8 @@ import typing
 import pytest
 
 from guide_env import config as C
-from guide_env.config import CONFIG_DIR, ConfigError, EnvConfig, Range, build, load_env_config, param, read_yaml
+from guide_env.config import CONFIG_DIR, EnvConfig, load_env_config
+from guide_env.loader import ConfigError, Range, build, param, read_yaml
 
 
 def test_env_yaml_mirrors_the_dataclasses():

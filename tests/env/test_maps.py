@@ -97,6 +97,7 @@ def test_builtin_files_match_their_generator():
         assert (sc.grid.free == grid.free).all(), f"configs/scenarios/{name}_map.pgm is stale: rerun --write-builtins"
 
 
+@pytest.mark.slow
 def test_random_office_is_seeded():
     a, b, c = random_office(5), random_office(5), random_office(6)
     assert (a.grid.free == b.grid.free).all() and a.human_start == b.human_start
