@@ -19,6 +19,7 @@ import yaml
 from guide_env.config import CONFIG_DIR, HumanConfig, RobotConfig
 from guide_env.fileio import atomic_write_text
 from guide_env.geometry import body_circles
+from guide_env.loader import ConfigError, read_yaml
 from guide_env.maps import MapError, OccupancyGrid, load_map, save_map
 
 SCENARIO_DIR = CONFIG_DIR / "scenarios"
@@ -66,13 +67,9 @@ def load_scenario(name_or_path: str, seed: int | None = None, robot: RobotConfig
         return random_office(int(fixed) if fixed else 0 if seed is None else seed)
     path = SCENARIO_DIR / f"{name_or_path}.yaml" if name_or_path in BUILTINS else Path(name_or_path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise MapError(f"scenario file not found: {path}") from None
-    except yaml.YAMLError as e:
-        raise MapError(f"scenario {path} is not valid YAML: {e}") from None
-    if not isinstance(data, dict):
-        raise MapError(f"scenario {path} must be a mapping with map, human_start, goal")
+        data = read_yaml(path, what="scenario file")
+    except ConfigError as e:
+        raise MapError(str(e)) from None
     allowed = {"map", "human_start", "robot_start", "goal", "name"}
     unknown = set(data) - allowed
     if unknown:
