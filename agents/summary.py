@@ -95,13 +95,14 @@ def summarise(results: Mapping[tuple[str, int], Episode], controllers: list[str]
     kept, ref_seeds = pair_references(successes)
     references = _references_over(by_ctrl, kept, ref_seeds)
     summary: dict[str, Any] = {}
+    paired: dict[str, list[int]] = {}  # each further method's seeds, its successes among ref_seeds
     for c in controllers:
         eps = by_ctrl[c]
         if c in CONTROLLER_REFERENCES:
             entry = dict(references[c]) if c in references else _row_means(eps, [])
         else:
-            own = sorted(_successes(eps) & set(ref_seeds)) if references else sorted(_successes(eps))
-            entry = _row_means(eps, own)
+            paired[c] = sorted(_successes(eps) & set(ref_seeds)) if references else sorted(_successes(eps))
+            entry = _row_means(eps, paired[c])
         entry["episodes"] = len(eps)
         entry["success_rate"] = float(np.mean([r.metrics["success"] for r in eps.values()])) if eps else float("nan")
         for k in COUNT_KEYS:
@@ -111,25 +112,20 @@ def summarise(results: Mapping[tuple[str, int], Episode], controllers: list[str]
             if all(split):
                 entry[f"{phase}_only"] = {k: _stats([m[k] for m in split]) for k in M.METRIC_KEYS}
         summary[c] = entry
-    if "planned" in references:
-        summary["planned"] = dict(references["planned"], source="mpc")
     if "planned" not in references:
         return summary
+    summary["planned"] = dict(references["planned"], source="mpc")
     for name in references:
         summary[name]["rci"] = _rci(references, name, references[name])
         summary[name]["rci_references"] = sorted(references)
-    for c in controllers:
-        if c not in CONTROLLER_REFERENCES:
-            summary[c].update(_score_against_mpc(by_ctrl, kept, summary[c], c))
+    for c, seeds in paired.items():
+        summary[c].update(_score_against_mpc(by_ctrl, kept, summary[c], c, seeds, summary["mpc"]["success_rate"]))
     return summary
 
 
 def _score_against_mpc(by_ctrl: Mapping[str, Mapping[int, Episode]], kept: list[str], entry: dict[str, Any],
-                       name: str) -> dict[str, Any]:
-    """RCI and verdict of a further method, against the reference rows over its paired seeds."""
-    seeds = sorted(s for s in by_ctrl[name] if by_ctrl[name][s].metrics["success"]
-                   and all(s in by_ctrl[c] and by_ctrl[c][s].metrics["success"] for c in kept))
-    mpc_rate = float(np.mean([r.metrics["success"] for r in by_ctrl["mpc"].values()]))
+                       name: str, seeds: list[int], mpc_rate: float) -> dict[str, Any]:
+    """RCI and verdict of a further method, against the reference rows over its paired ``seeds``."""
     if not seeds:
         reason = "no seed on which it and the reference rows all succeeded"
         return {"verdict": {"comparable": False, "more_comfortable": False, "reason": reason}}
