@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 
 import guide_env  # noqa: F401  (registers GuideDog-v0)
-from agents.results import EpisodeResult, load_series, run_settings
+from agents.results import EpisodeResult, file_stem, load_series, run_settings
 from agents.summary import summary_table
 from guide_env import metrics as M
 from guide_env.config import HumanConfig
@@ -116,7 +116,7 @@ def write_plots(out: Path, results: dict[tuple[str, int], EpisodeResult], contro
             continue
         seed = seeds[0]
         series = load_series(out, c, seed)
-        safe = c.replace("/", "_").replace(":", "-")
+        safe = file_stem(c)
         title = f"{c}, {scenario}, seed {seed}"
         plot_forces(series, out / "plots" / f"force_{safe}.png", title=title)
         sc = load_scenario(scenario, seed=seed)

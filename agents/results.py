@@ -70,9 +70,13 @@ def run_settings(controller: str, env_kwargs: dict[str, Any], config: str | None
     }
 
 
+def file_stem(controller: str) -> str:
+    """The controller's name made safe for a file name (``ppo:runs/x`` -> ``ppo-runs_x``)."""
+    return controller.replace("/", "_").replace(":", "-")
+
+
 def _series_path(out: Path, controller: str, seed: int) -> Path:
-    safe = controller.replace("/", "_").replace(":", "-")
-    return out / "series" / f"{safe}__{seed}.npz"
+    return out / "series" / f"{file_stem(controller)}__{seed}.npz"
 
 
 def save_result(out: Path, r: EpisodeResult) -> None:

@@ -21,7 +21,8 @@ from guide_env import metrics as M
 COUNT_KEYS = ("human_collisions", "robot_collisions", "rope_contacts", "solver_failures")
 # Dropped in this order while the reference controllers share no successful seed.
 DROP_ORDER = ("inelastic", "elastic")
-CONTROLLER_REFERENCES = ("inelastic", "elastic", "mpc")
+# The reference rows that are controllers; the planned row comes from mpc.
+CONTROLLER_REFERENCES = tuple(m for m in M.REFERENCE_METHODS if m != "planned")
 
 
 class Episode(Protocol):

@@ -24,6 +24,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 import guide_env  # noqa: E402,F401  (registers GuideDog-v0)
+from agents.results import file_stem  # noqa: E402
 from guide_env.camera import tension_color  # noqa: E402
 from guide_env.controller import ControllerStepper  # noqa: E402
 
@@ -36,8 +37,7 @@ FRAME_EVERY = 2
 
 def video_path(out: Path, controller: str, seed: int) -> Path:
     """``out/videos/NAME__SEED.mp4``, the controller name made safe for a file name."""
-    safe = controller.replace("/", "_").replace(":", "-")
-    return Path(out) / "videos" / f"{safe}__{seed}.mp4"
+    return Path(out) / "videos" / f"{file_stem(controller)}__{seed}.mp4"
 
 
 class ForcePanel:
