@@ -18,7 +18,7 @@ import torch
 from gymnasium import spaces
 
 from agents.shield import BrakingShield
-from guide_env.config import EnvConfig
+from guide_env.config import EnvConfig, load_env_config
 from guide_env.controller import ScenarioInfo
 from guide_env.observation import FLAT_KEYS, observation_space
 
@@ -29,7 +29,7 @@ MODEL_FILE, NORM_FILE = "model.zip", "vecnormalize.pkl"
 
 def flat_space(cfg: EnvConfig | None = None) -> spaces.Dict:
     """The Dict the env flattens in flat mode (gymnasium orders its keys)."""
-    full = observation_space(cfg or EnvConfig())
+    full = observation_space(cfg or load_env_config())
     return spaces.Dict({k: full[k] for k in FLAT_KEYS})
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from guide_env.controller import ActionScale, ScenarioInfo
 from guide_env.geometry import body_circles, body_circles_batch
-from mpc_baseline.params import RobotGeometry
+from mpc_baseline.params import default_mpc_config
 
 FRACTIONS = np.array([1.0, 0.75, 0.5, 0.25, 0.0])
 
@@ -33,7 +33,7 @@ class BrakingShield:
     def __init__(self, info: ScenarioInfo, radius: float | None = None, margin: float = 0.05,
                  escape_gain: float = 2.0) -> None:
         r = info.config.robot
-        radius = RobotGeometry().for_robot(r).r_d if radius is None else radius
+        radius = default_mpc_config().geometry.for_robot(r).r_d if radius is None else radius
         self.grid, self.dt, self.offset = info.grid, info.dt, r.body_circle_offset
         self.scale = ActionScale.from_config(info.config)
         self.needed, self.escape_gain = radius + margin, escape_gain

@@ -18,7 +18,7 @@ import platform
 import numpy as np
 
 from mpc_baseline.human_planner import HumanMotionPlanner
-from mpc_baseline.params import HumanPlannerParams, RobotMPCParams
+from mpc_baseline.params import HumanPlannerParams, RobotMPCParams, default_mpc_config
 from mpc_baseline.robot_mpc import RobotMPC
 
 ALPHA, BETA = 0.0278, 0.0444  # the paper's second subject
@@ -89,7 +89,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--sweep", action="store_true", help="also time a few IPOPT option variants")
     args = parser.parse_args()
-    hp, rp = HumanPlannerParams(), RobotMPCParams()
+    hp, rp = default_mpc_config().human, default_mpc_config().robot
     out = {
         "machine": platform.processor() or platform.machine(),
         "human_planner": bench_human(args.steps, hp),

@@ -1,4 +1,6 @@
-# GuideDog-v0 defaults. Mirrors guide_env/config.py, which declares each value's range; gymnasium.make kwargs override any key.
+# GuideDog-v0 defaults, their one home: guide_env/config.py declares each key's type and range only.
+# A config file of your own (gymnasium.make config=, evaluate.py --config) is merged onto this one,
+# every key optional there; gymnasium.make kwargs then override any key.
 # scenario: built-in (corridor, l_turn, doorway, paper_route, random_office[:SEED]) or a scenario YAML path
 # traction: fcd (reel force loop) | elastic (string fixed) | inelastic (stiff leash, string fixed)
 # obs_mode: dict (documented in guide_env/observation.py) | flat (robot-frame keys for MLPs)

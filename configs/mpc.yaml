@@ -1,5 +1,7 @@
-# Two-stage MPC of the paper (mpc_baseline/params.py holds the same defaults).
-# SI units, angles in radians. Every key is optional; unknown keys are errors.
+# Two-stage MPC of the paper: the one home of its values (mpc_baseline/params.py and loop_params.py
+# declare the types only). SI units, angles in radians. A config file of your own is merged onto
+# this one, every key optional there; unknown keys are errors. The loader sets the rest: the
+# footprint and human.F_max from env.yaml, human.robot_limits from the robot section.
 geometry:                 # shared by both stages; the robot's d_cf and body circles are env.yaml's
   footprint_margin: 0.035 # m added to env.yaml's body_circle_radius: covers the Laikago chassis (0.58 x 0.39 m) from +-0.18 m
   r_h: 0.3                # human circle radius
@@ -72,7 +74,7 @@ identification:           # manoeuvre + fit of v = alpha F + beta
   clearance_min: 0.5      # m: so does a place this close to a wall on the person's path ahead
   lateral_gain: 1.5       # path following while identifying
   yaw_gain: 2.0
-# The controller's parts (mpc_baseline/loop_params.py holds the same defaults)
+# The controller's parts (mpc_baseline/loop_params.py)
 route:                    # the reference path and the map points (Route, MapPoints)
   replan_deviation: 0.5   # m: a person this far from the path gets a new one ...
   replan_interval: 2.0    # s ... at most once per this long

@@ -1,6 +1,9 @@
 # Learned guide controllers (train.py). The GuideDog-v0 section has rl-baselines3-zoo's shape
 # (policy_kwargs and normalize as mappings, not strings); the other sections are the
 # imitation stages. Sized for the shipped model on a 2-core machine (~80-100 min in all).
+# The one home of every value: agents/ppo/config.py declares each key's type and range only.
+# A --config file of your own is merged onto this one (every key optional there); a PPO key
+# this section leaves out (target_kl), or sets to null, keeps SB3's default.
 GuideDog-v0:
   n_envs: 2
   n_timesteps: 300000
@@ -26,6 +29,7 @@ training:
   scenarios: [corridor, l_turn, doorway, random_office]  # paper_route is never trained on
   train_seeds: [0, 100000]        # episode seeds of training, demos and DAgger
   office_pool: 8                  # random_office maps per training env
+  shield: true                    # PPO's actions pass the learned controllers' braking shield
   eval_seed: 1000000              # held-out evaluation seeds start here
   eval_scenarios: [corridor, l_turn, doorway]
   eval_episodes: 4

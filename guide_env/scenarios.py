@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from guide_env.config import CONFIG_DIR, HumanConfig, RobotConfig
+from guide_env.config import CONFIG_DIR, RobotConfig, load_env_config
 from guide_env.fileio import atomic_write_text
 from guide_env.geometry import body_circles
 from guide_env.loader import ConfigError, read_yaml
@@ -102,8 +102,8 @@ def check_scenario(sc: Scenario, human_radius: float | None = None, robot: Robot
     """Reject starts inside obstacles or closer to a wall than the body (the human's disk, each
     of the robot's body circles), a robot that overlaps the human, and goals the human cannot
     reach. ``human_radius`` and ``robot`` default to HumanConfig's and RobotConfig's."""
-    human_radius = HumanConfig().radius if human_radius is None else human_radius
-    robot = RobotConfig() if robot is None else robot
+    human_radius = load_env_config().human.radius if human_radius is None else human_radius
+    robot = load_env_config().robot if robot is None else robot
     grid = sc.grid
     hs, goal = np.array(sc.human_start[:2]), np.array(sc.goal)
     for label, xy in (("human_start", hs), ("goal", goal)):

@@ -15,7 +15,7 @@ from guide_env.geometry import fixed_point, wrap_angle
 from guide_env.maps import OccupancyGrid
 
 from .loop_params import ArrivalParams
-from .params import RobotGeometry
+from .params import RobotGeometry, default_mpc_config
 from .robot_mpc import body_circles
 from .sight import base_from_fixed_point, line_clearance
 
@@ -26,7 +26,7 @@ class Arrival:
     def __init__(self, grid: OccupancyGrid, goal: np.ndarray, goal_tolerance: float, geometry: RobotGeometry,
                  params: ArrivalParams | None = None) -> None:
         self.grid, self.goal, self.goal_tolerance, self.geometry = grid, goal, goal_tolerance, geometry
-        self.params = params or ArrivalParams()
+        self.params = params or default_mpc_config().arrival
 
     def line_clear(self, pose: np.ndarray, human: np.ndarray) -> bool:
         """The pull may go on (once the robot is repositioned): the person is near the goal and

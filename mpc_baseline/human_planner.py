@@ -68,7 +68,7 @@ from guide_env.geometry import nearest_branch, point_segment_distance
 
 from .human_nlp import HUMAN, NG, NOBS, NV, PARAMETERS, ROBOT, ROPE, Row, Var, build_nlp
 from .human_plan import Attempts, HumanPlan, ScheduleSolution, Start, WarmStart, shift_rows
-from .params import HumanPlannerParams
+from .params import HumanPlannerParams, default_mpc_config
 from .robot_mpc import body_circles, finite_array, inflate, select_obstacles
 from .schedules import ScheduleBounds, exact_states, guard_bounds, next_state, schedule, walk_asap
 from .solver import PlanFailed
@@ -85,7 +85,7 @@ class HumanMotionPlanner:
     """Build the NLP once; plan() every planner step (5 Hz)."""
 
     def __init__(self, params: HumanPlannerParams | None = None) -> None:
-        self.params = p = params or HumanPlannerParams()
+        self.params = p = params or default_mpc_config().human
         g = p.geometry
         self._r_h = inflate(g.d_s + g.r_h + g.r_obs, p.obstacle_spacing)
         self._r_d = inflate(g.d_s + g.r_d + g.r_obs, p.obstacle_spacing)

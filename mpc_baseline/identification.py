@@ -23,7 +23,7 @@ import numpy as np
 from guide_env.geometry import wrap_angle
 from guide_env.maps import OccupancyGrid
 
-from .params import IdentificationParams, RobotMPCParams
+from .params import IdentificationParams, RobotMPCParams, default_mpc_config
 from .route import Route
 
 
@@ -31,7 +31,7 @@ def force_reference(t: np.ndarray | float, ramp_from: float | None = None,
                     params: IdentificationParams | None = None) -> np.ndarray:
     """Tension reference F_ref(t) of the manoeuvre: from 0 at F_start_rate up to F_start while the
     person starts walking; from ``ramp_from`` (s, once they walk steadily) at F_rate up to F_end."""
-    p = params or IdentificationParams()
+    p = params or default_mpc_config().identification
     t = np.asarray(t, dtype=float)
     if np.any(t < 0):
         raise ValueError("t: the manoeuvre starts at t = 0; negative times given")
@@ -53,7 +53,6 @@ def fit_displacement(t: np.ndarray, force: np.ndarray, distance: np.ndarray, lag
     law integrated: no differentiation of noisy positions) over samples of steady walking;
     the lag in [lags[0], lags[1]] (s) of the smallest residual. Returns (alpha, beta, residual
     std (m), lag)."""
-    p = params or IdentificationParams()
     t, force, distance = (np.asarray(a, dtype=float) for a in (t, force, distance))
     if force.shape != t.shape or distance.shape != t.shape:
         raise ValueError(f"t, force, distance: expected equal 1-D shapes, got {t.shape}, {force.shape}, {distance.shape}")

@@ -1,7 +1,8 @@
-"""Closed-loop settings of the MPC controller, one dataclass a part (SI units).
+"""Closed-loop settings of the MPC controller, one dataclass a part (SI units): their types,
+checks and why.
 
-configs/mpc.yaml holds them under `route`, `guidance`, `safe_stop`, `shield` and `arrival`,
-with these defaults (tests/mpc/test_mpc_params.py checks that the two agree).
+Their values live in configs/mpc.yaml alone, under `route`, `guidance`, `safe_stop`, `shield`
+and `arrival` (`default_mpc_config().shield` and so on are the shipped ones).
 """
 
 from __future__ import annotations
@@ -23,17 +24,17 @@ def _check(section: str, obj: object, at_least_one: tuple[str, ...] = (), positi
 class RouteParams:
     """The reference path and the map as the controller uses them (`Route`, `MapPoints`)."""
 
-    replan_deviation: float = 0.5  # m: a person this far from the path gets a new one ...
-    replan_interval: float = 2.0  # ... at most once per this many seconds
+    replan_deviation: float  # m: a person this far from the path gets a new one ...
+    replan_interval: float  # ... at most once per this many seconds
     # plans and reposition poses keep the robot's centre this near the reference path while
     # more than route_free_near_goal of it is left: else the door across a corridor lures the
     # robot in (free space a rope length from a person leaving a room) and the person then
     # stands in the corridor between it and the way on
-    route_width: float = 1.0
-    route_free_near_goal: float = 3.0
-    plan_obstacle_radius: float = 5.0  # m: map points this near the person or robot go to stage 1 ...
-    robot_obstacle_radius: float = 1.5  # ... this near the robot to stage 2
-    human_clearance: float = 0.05  # m beyond r_h + r_d stage 2 keeps from the estimated person
+    route_width: float
+    route_free_near_goal: float
+    plan_obstacle_radius: float  # m: map points this near the person or robot go to stage 1 ...
+    robot_obstacle_radius: float  # ... this near the robot to stage 2
+    human_clearance: float  # m beyond r_h + r_d stage 2 keeps from the estimated person
 
     def __post_init__(self) -> None:
         _check("route", self, positive=("replan_deviation", "plan_obstacle_radius", "robot_obstacle_radius"))
@@ -43,18 +44,18 @@ class RouteParams:
 class GuidanceParams:
     """Stage 1 at 5 Hz and stage 2 tracking its plan (`Guidance`)."""
 
-    plan_every: int = 4  # control steps per stage-1 plan (20 Hz / 4 = 5 Hz)
-    ref_force: float = 22.0  # N: the reference path's speed is alpha*ref_force + beta ...
-    ref_speed: tuple[float, float] = (0.25, 0.7)  # ... clipped to this range (m/s)
-    goal_extension: float = 0.3  # m the reference continues past the path's end, straight
-    max_planner_failures: int = 3  # failed plans in a row before the safe stop
-    max_robot_failures: int = 3  # failed stage-2 solves in a row before the safe stop
-    force_continuity: float = 3.0  # N: plans start from the commanded force while the load cell is this close
-    reel_margin: float = 0.03  # m the planned rope lengths keep from the reel's travel limits
-    fixed_rope_w_l: float = 1.0  # 1/N^2: w_l with a fixed string, ties K dl to dF
+    plan_every: int  # control steps per stage-1 plan (20 Hz / 4 = 5 Hz)
+    ref_force: float  # N: the reference path's speed is alpha*ref_force + beta ...
+    ref_speed: tuple[float, float]  # ... clipped to this range (m/s)
+    goal_extension: float  # m the reference continues past the path's end, straight
+    max_planner_failures: int  # failed plans in a row before the safe stop
+    max_robot_failures: int  # failed stage-2 solves in a row before the safe stop
+    force_continuity: float  # N: plans start from the commanded force while the load cell is this close
+    reel_margin: float  # m the planned rope lengths keep from the reel's travel limits
+    fixed_rope_w_l: float  # 1/N^2: w_l with a fixed string, ties K dl to dF
     # s of a plan that must keep clear of the whole map for it to be taken; its tail beyond the
     # first unclear step is cut off (replanning at 5 Hz rarely reaches it)
-    min_valid_plan: float = 1.2
+    min_valid_plan: float
 
     def __post_init__(self) -> None:
         _check("guidance", self, at_least_one=("plan_every", "max_planner_failures", "max_robot_failures"),
@@ -67,19 +68,19 @@ class SafeStopParams:
 
     # N/s the force drops at (over delta_F = 15 N/s: a walking person stops at once by the jerk
     # rule; slower, they walk on until F < F_th, into the obstacle ahead) ...
-    stop_force_rate: float = 30.0
-    stop_force: float = 4.0  # N ... to this, below F_th: the person stands, the rope stays taut
-    reposition_speed: float = 0.3  # m/s ...
-    reposition_yaw_rate: float = 0.6  # ... and rad/s of the repositioning
+    stop_force_rate: float
+    stop_force: float  # N ... to this, below F_th: the person stands, the rope stays taut
+    reposition_speed: float  # m/s ...
+    reposition_yaw_rate: float  # ... and rad/s of the repositioning
     # the robot repositions for a straight pull towards the farthest path point the person can
     # walk to in a line (their disk clear by r_h + half d_s), at most this far ahead (m)
-    sight_lead: float = 2.0
-    sight_room: float = 0.1  # m of clearance beyond r_d + d_s that takes the first pose in preference order
-    reposition_tolerance: float = 0.12  # m (and rad / 2) from that pose before plans resume ...
-    reposition_timeout: float = 4.0  # s ... or after this long repositioning (plus a route's time)
+    sight_lead: float
+    sight_room: float  # m of clearance beyond r_d + d_s that takes the first pose in preference order
+    reposition_tolerance: float  # m (and rad / 2) from that pose before plans resume ...
+    reposition_timeout: float  # s ... or after this long repositioning (plus a route's time)
     # m the person may move (their stop takes a reaction time and a step) before that pose is
     # chosen anew: one chosen while they still walk can lean the robot against the way on
-    retarget_distance: float = 0.2
+    retarget_distance: float
 
     def __post_init__(self) -> None:
         _check("safe_stop", self, positive=("stop_force_rate", "reposition_speed", "reposition_yaw_rate"))
@@ -91,8 +92,8 @@ class ShieldParams:
     decision step) comes within ``margin`` of a wall is stopped at once by a force drop (the
     transition rule's jerk); then the safe stop repositions (`Shield`)."""
 
-    horizon: float = 0.5  # s
-    margin: float = 0.03  # m beyond r_h
+    horizon: float  # s
+    margin: float  # m beyond r_h
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,6 @@ class ArrivalParams:
     goal by a wall), is pulled at ``force`` straight along the rope while walking that line
     reaches the goal before the rope is shorter than ``rope`` (`Arrival`)."""
 
-    radius: float = 1.0  # m from the goal
-    force: float = 10.0  # N, over F_th: they walk at alpha F + beta
-    rope: float = 0.8  # m from the person to the fixed point (robot contact at ~0.67 m)
+    radius: float  # m from the goal
+    force: float  # N, over F_th: they walk at alpha F + beta
+    rope: float  # m from the person to the fixed point (robot contact at ~0.67 m)

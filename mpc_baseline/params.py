@@ -1,18 +1,22 @@
-"""Parameters of the two-stage MPC and the identification (defaults: docs/design.md).
+"""Parameters of the two-stage MPC and the identification: their types and why; the values
+live in `configs/mpc.yaml` alone (docs/design.md explains them).
 
-`load_mpc_config` reads `configs/mpc.yaml`; every key is optional, an unknown key
-or a value of the wrong kind is a ValueError naming it.
+`load_mpc_config` reads `configs/mpc.yaml`, a user's file merged onto it (every key optional
+there); an unknown key or a value of the wrong kind is a ValueError naming it.
+`default_mpc_config()` is the shipped config, for code that needs one section of it.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-from dataclasses import dataclass, field
+import functools
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from guide_env.config import RobotConfig
-from guide_env.loader import Range, build, read_yaml
+from guide_env.config import CONFIG_DIR, RobotConfig, load_env_config
+from guide_env.loader import Range, build, merge, read_yaml
 
 from .loop_params import ArrivalParams, GuidanceParams, RouteParams, SafeStopParams, ShieldParams
 
@@ -22,19 +26,20 @@ class RobotGeometry:
     """Key points of the robot (paper Fig. 1b) and the human's expansion circle.
 
     The robot's footprint is the env's (configs/env.yaml's robot section): ``for_robot`` sets
-    d_cf, circle_offset and r_d from it. The defaults here are those of the default robot.
+    d_cf, circle_offset and r_d from it (`load_mpc_config` from the shipped robot's, the
+    controller from the env's at reset).
     """
 
-    d_cf: float = 0.35  # fixed point of the traction device behind the centre (m)
-    circle_offset: float = 0.18  # body circles at +-offset along the body axis (m)
-    r_d: float = 0.235  # robot circle radius (m): the env's body circle plus footprint_margin
+    d_cf: float  # fixed point of the traction device behind the centre (m)
+    circle_offset: float  # body circles at +-offset along the body axis (m)
+    r_d: float  # robot circle radius (m): the env's body circle plus footprint_margin
     # m the MPC's circles exceed the env's: they cover the chassis (0.58 x 0.39 m) from +-0.18 m,
     # whose corners the env's 0.2 m circles leave out
-    footprint_margin: float = 0.035
-    r_h: float = 0.3  # human circle radius (m)
-    d_s: float = 0.1  # safety margin (m)
-    r_obs: float = 0.025  # obstacle point radius: half the grid resolution (m)
-    rope_clearance: float = 0.05  # rope segment to obstacle point, besides r_obs (m)
+    footprint_margin: float
+    r_h: float  # human circle radius (m)
+    d_s: float  # safety margin (m)
+    r_obs: float  # obstacle point radius: half the grid resolution (m)
+    rope_clearance: float  # rope segment to obstacle point, besides r_obs (m)
 
     def for_robot(self, robot: RobotConfig) -> "RobotGeometry":
         """This geometry on the env's ``robot``: its fixed point and body circles, the circles
@@ -47,97 +52,97 @@ class RobotGeometry:
 class IpoptOptions:
     """IPOPT settings; no CPU-time cap so that solves are deterministic."""
 
-    max_iter: int = 100
-    tol: float = 1e-6
-    acceptable_tol: float = 1e-4
-    acceptable_iter: int = 5
-    constr_viol_tol: float = 1e-6  # absolute (m for clearances); IPOPT's default 1e-4 is loose
-    acceptable_constr_viol_tol: float = 1e-5
-    mu_init: float = 1e-2  # cold starts
+    max_iter: int
+    tol: float
+    acceptable_tol: float
+    acceptable_iter: int
+    constr_viol_tol: float  # absolute (m for clearances); IPOPT's default 1e-4 is loose
+    acceptable_constr_viol_tol: float
+    mu_init: float  # cold starts
     # warm starts sit next to the optimum: a barrier started at mu_init pulls them back to
     # the central path first, costing iterations; much lower (1e-5), warm-started stop
     # schedules at a hairpin (configs/scenarios/hairpin.yaml) do not plan the restart
-    warm_mu_init: float = 1e-4
-    hessian_approximation: str = "exact"
-    warm_start: bool = True
-    linear_solver: str = "mumps"
-    compiled: bool = True  # evaluate the NLP from C compiled once per machine: same results, faster (solver.py)
+    warm_mu_init: float
+    hessian_approximation: str
+    warm_start: bool
+    linear_solver: str
+    compiled: bool  # evaluate the NLP from C compiled once per machine: same results, faster (solver.py)
 
 
 @dataclass(frozen=True)
 class HumanPlannerParams:
     """Stage 1: force-based human motion planner (paper, Motion Planning 1)."""
 
-    N: int = 15
-    T: float = 0.2
-    F_min: float = 2.0
-    F_max: float = 40.0  # N; MPCController takes the env config's human.F_max, the one comfort limit
-    F_th: float = 8.0
-    delta_F: float = 15.0  # N/s; a change of delta_F*T in one step starts or stops walking
-    guard_margin: float = 0.05  # N kept between planned forces and the switching thresholds
-    l_min: float = 0.9
-    l_max: float = 1.6
-    phi_F: float = math.radians(30.0)  # max force direction change per step
-    phi_theta: float = math.radians(60.0)  # max angle between force and yaw
-    K: float = 200.0  # rope stiffness (N/m)
-    Q_t: tuple[float, float] = (20.0, 20.0)  # terminal weight (diagonal)
-    Q_h: tuple[float, float] = (10.0, 10.0)  # path tracking weight (diagonal)
-    Q_F: tuple[float, float] = (0.05, 0.05)  # force smoothness weight (diagonal)
-    w_dtheta: float = 2.0
-    w_l: float = 0.002
-    n_obstacles: int = 16
+    N: int
+    T: float
+    F_min: float
+    F_max: float  # N; the env config's human.F_max, the one comfort limit (the loader, MPCController set it)
+    F_th: float
+    delta_F: float  # N/s; a change of delta_F*T in one step starts or stops walking
+    guard_margin: float  # N kept between planned forces and the switching thresholds
+    l_min: float
+    l_max: float
+    phi_F: float  # max force direction change per step
+    phi_theta: float  # max angle between force and yaw
+    K: float  # rope stiffness (N/m)
+    Q_t: tuple[float, float]  # terminal weight (diagonal)
+    Q_h: tuple[float, float]  # path tracking weight (diagonal)
+    Q_F: tuple[float, float]  # force smoothness weight (diagonal)
+    w_dtheta: float
+    w_l: float
+    n_obstacles: int
     # min spacing of the selected points (m): longer walls covered over the 3 s horizon; a
     # skipped point is kept clear on straight walls, by up to spacing less at a wall's end
     # (stage 2 keeps the exact clearance)
-    obstacle_spacing: float = 0.06
-    softmin_sharpness: float = 100.0  # 1/m; the smooth min is conservative by <= log(n)/sharpness
+    obstacle_spacing: float
+    softmin_sharpness: float  # 1/m; the smooth min is conservative by <= log(n)/sharpness
     # soft obstacle rows: per metre of clearance given up, an exact L1 penalty plus 10x it on
     # the square, by at most slack_max: half the safety margin d_s, so no slack lets a body
     # into a wall (a penalty alone has local optima beyond a wall's line of points)
-    w_slack: float = 10000.0
-    slack_max: float = 0.05
+    w_slack: float
+    slack_max: float
     # NLP solves per plan() at most, the second capped at probe_max_iter IPOPT iterations: bounds
     # a call's time (walking solves take 5-16 iterations; an infeasible schedule runs 50-70
     # before IPOPT gives up; a stop schedule at a hairpin needs 25-40)
-    max_schedule_tries: int = 2
-    probe_max_iter: int = 40
+    max_schedule_tries: int
+    probe_max_iter: int
     # a solve stopped at its iteration cap whose last iterate keeps every row and bound to
     # this (m, N, rad) is a plan, if not the optimum: restarts from a safe stop often reach a
     # feasible point within the cap but not IPOPT's optimality tolerance, and would otherwise
     # count as infeasible call after call
-    capped_feasibility_tol: float = 1e-3
+    capped_feasibility_tol: float
     # (vx_min, vx_max, vy_max, omega_max) the planned robot steps should keep, w_reach per
     # squared excess: stage 2's times its walking discount D (`stage_1_robot_limits`;
     # load_mpc_config sets them), so the rope direction planned is one stage 2 can give
     # (without, plans swing the robot round door jambs faster than it walks, and the person,
     # pulled from where the robot really is, walks into the jamb)
-    robot_limits: tuple[float, float, float, float] = field(default_factory=lambda: stage_1_robot_limits(RobotMPCParams()))
-    w_reach: float = 3000.0  # per (m or rad per step)^2 beyond robot_limits: 0.1 m/s over for a step costs 1.2
-    geometry: RobotGeometry = field(default_factory=RobotGeometry)
-    ipopt: IpoptOptions = field(default_factory=IpoptOptions)
+    robot_limits: tuple[float, float, float, float]
+    w_reach: float  # per (m or rad per step)^2 beyond robot_limits: 0.1 m/s over for a step costs 1.2
+    geometry: RobotGeometry  # the shared top-level section (load_mpc_config sets it)
+    ipopt: IpoptOptions
 
 
 @dataclass(frozen=True)
 class RobotMPCParams:
     """Stage 2: robot trajectory tracking MPC (paper, Motion Planning 2)."""
 
-    M: int = 10
-    T: float = 0.05
-    Q_d: tuple[float, float, float] = (20.0, 20.0, 2.0)  # x, y, yaw (yaw via 2(1-cos))
-    R_d: tuple[float, float, float] = (0.5, 0.5, 0.1)
-    D_walking: tuple[float, float, float] = (0.85, 0.85, 0.9)
-    vx_min: float = -0.5
-    vx_max: float = 0.8
-    vy_max: float = 0.3
-    omega_max: float = 1.0
+    M: int
+    T: float
+    Q_d: tuple[float, float, float]  # x, y, yaw (yaw via 2(1-cos))
+    R_d: tuple[float, float, float]
+    D_walking: tuple[float, float, float]
+    vx_min: float
+    vx_max: float
+    vy_max: float
+    omega_max: float
     # per-second change of (vx, vy, omega) the robot's command filter allows (env robot.accel_max):
     # commands respect it, and the last step keeps the braking distance clear
-    accel_max: tuple[float, float, float] = (1.0, 1.0, 2.0)
-    n_obstacles: int = 16
-    obstacle_spacing: float = 0.0  # the nearest points: exact clearance where the robot moves now
-    softmin_sharpness: float = 100.0
-    geometry: RobotGeometry = field(default_factory=RobotGeometry)
-    ipopt: IpoptOptions = field(default_factory=lambda: IpoptOptions(max_iter=50))
+    accel_max: tuple[float, float, float]
+    n_obstacles: int
+    obstacle_spacing: float  # the nearest points: exact clearance where the robot moves now
+    softmin_sharpness: float
+    geometry: RobotGeometry  # the shared top-level section (load_mpc_config sets it)
+    ipopt: IpoptOptions
 
 
 @dataclass(frozen=True)
@@ -153,30 +158,30 @@ class IdentificationParams:
     speed step the robot's acceleration cannot match, so the tension collapses.
     """
 
-    enabled: bool = True  # false: skip the manoeuvre, plan with alpha, beta below
-    alpha: float = 0.019  # m/(s N): used when identification is off or fails
-    beta: float = 0.008  # m/s
+    enabled: bool  # false: skip the manoeuvre, plan with alpha, beta below
+    alpha: float  # m/(s N): used when identification is off or fails
+    beta: float  # m/s
     # s the UKF says walking before the ramp and the fit's samples start (the UKF catches up with
     # the person's start; its lag then would bias the walked distance)
-    settle_time: float = 1.0
-    F_start_rate: float = 8.0  # N/s: the tension reference rises at this to F_start, held
-    F_start: float = 11.0  # N   until the person has walked settle_time; then ramped ...
-    F_rate: float = 2.0  # N/s ...
-    F_end: float = 27.0  # N ... up to this, then held
-    reel_gain: float = 1.0  # 1/s per m of reel travel off mid-travel ...
-    reel_integral_gain: float = 0.3  # ... and 1/s^2 of its integral
-    hold_time: float = 1.0  # s at F_end before the manoeuvre ends
-    max_time: float = 12.0  # s, it ends at the latest here (or before a turn of the path)
+    settle_time: float
+    F_start_rate: float  # N/s: the tension reference rises at this to F_start, held
+    F_start: float  # N   until the person has walked settle_time; then ramped ...
+    F_rate: float  # N/s ...
+    F_end: float  # N ... up to this, then held
+    reel_gain: float  # 1/s per m of reel travel off mid-travel ...
+    reel_integral_gain: float  # ... and 1/s^2 of its integral
+    hold_time: float  # s at F_end before the manoeuvre ends
+    max_time: float  # s, it ends at the latest here (or before a turn of the path)
     # s: force-to-speed lags searched (reaction delay, felt-force filter, decision step); on a
     # slow ramp the lag trades off against beta, so the nominal one: 0.1-0.4 s reaction + 0.1 s
     # filter + half a 0.2 s step
-    lags: tuple[float, float] = (0.35, 0.35)
-    alpha_range: tuple[float, float] = (0.004, 0.06)  # a fit outside these is rejected (alpha, beta kept)
-    beta_range: tuple[float, float] = (-0.15, 0.15)
-    turn_limit: float = math.radians(25.0)  # path heading change ahead that ends the manoeuvre
-    clearance_min: float = 0.5  # m: so does a place on the person's path ahead this close to a wall
-    lateral_gain: float = 1.5  # path following during the manoeuvre (1/s)
-    yaw_gain: float = 2.0
+    lags: tuple[float, float]
+    alpha_range: tuple[float, float]  # a fit outside these is rejected (alpha, beta kept)
+    beta_range: tuple[float, float]
+    turn_limit: float  # path heading change ahead that ends the manoeuvre
+    clearance_min: float  # m: so does a place on the person's path ahead this close to a wall
+    lateral_gain: float  # path following during the manoeuvre (1/s)
+    yaw_gain: float
 
     def __post_init__(self) -> None:
         for name in ("alpha", "F_start_rate", "F_rate", "reel_gain", "reel_integral_gain", "max_time"):
@@ -195,18 +200,20 @@ class IdentificationParams:
 @dataclass(frozen=True)
 class MPCConfig:
     """configs/mpc.yaml: one `geometry` section, shared by both stages; then the stages, the
-    identification and the controller's parts."""
+    identification and the controller's parts. Made by `load_mpc_config`, which sets the
+    fields that come from elsewhere (the footprint, human.F_max, human.robot_limits and both
+    stages' geometry)."""
 
-    geometry: RobotGeometry = field(default_factory=RobotGeometry)
-    human: HumanPlannerParams = field(default_factory=HumanPlannerParams)
-    robot: RobotMPCParams = field(default_factory=RobotMPCParams)
-    identification: IdentificationParams = field(default_factory=IdentificationParams)
+    geometry: RobotGeometry
+    human: HumanPlannerParams
+    robot: RobotMPCParams
+    identification: IdentificationParams
     # the controller's parts (loop_params.py)
-    route: RouteParams = field(default_factory=RouteParams)
-    guidance: GuidanceParams = field(default_factory=GuidanceParams)
-    safe_stop: SafeStopParams = field(default_factory=SafeStopParams)
-    shield: ShieldParams = field(default_factory=ShieldParams)
-    arrival: ArrivalParams = field(default_factory=ArrivalParams)
+    route: RouteParams
+    guidance: GuidanceParams
+    safe_stop: SafeStopParams
+    shield: ShieldParams
+    arrival: ArrivalParams
 
 
 def stage_1_robot_limits(robot: RobotMPCParams) -> tuple[float, float, float, float]:
@@ -216,9 +223,47 @@ def stage_1_robot_limits(robot: RobotMPCParams) -> tuple[float, float, float, fl
     return robot.vx_min * dx, robot.vx_max * dx, robot.vy_max * dy, robot.omega_max * dw
 
 
-def load_mpc_config(path: str | Path) -> MPCConfig:
-    """Read an MPC YAML config (SI units, angles in radians)."""
-    data = read_yaml(path)
+DEFAULT_CONFIG = CONFIG_DIR / "mpc.yaml"
+# integer fields without a declared range (iteration caps, horizons, counts) are >= 1
+INTEGERS = {int: Range(ge=1)}
+
+
+def load_mpc_config(path: str | Path | None = None) -> MPCConfig:
+    """``configs/mpc.yaml`` (SI units, angles in radians), the file ``path`` merged onto it.
+
+    Set here, from elsewhere: the footprint (d_cf, circle_offset, r_d: ``RobotGeometry.for_robot``
+    on configs/env.yaml's robot), human.F_max (its human section's comfort limit, unless the file
+    gives one), human.robot_limits (``stage_1_robot_limits`` of the robot section) and both
+    stages' geometry (the shared section).
+    """
+    data = read_yaml(DEFAULT_CONFIG)
+    if path:
+        data = merge(data, read_yaml(path))
+    _reject_derived_keys(data)
+    env = load_env_config()
+    # the env's body as it is, then for_robot grows the circles by the (checked) footprint_margin
+    body = {"d_cf": env.robot.d_cf, "circle_offset": env.robot.body_circle_offset, "r_d": env.robot.body_circle_radius}
+    geometry = build(RobotGeometry, _with(data.get("geometry"), body), "mpc.geometry.").for_robot(env.robot)
+    shared = dataclasses.asdict(geometry)
+    robot = build(RobotMPCParams, _with(data.get("robot"), {"geometry": shared}), "mpc.robot.", INTEGERS)
+    derived = {"geometry": shared, "robot": {"geometry": shared},
+               "human": {"F_max": env.human.F_max, "robot_limits": stage_1_robot_limits(robot), "geometry": shared}}
+    return build(MPCConfig, merge(derived, data), "mpc.", INTEGERS)
+
+
+@functools.cache
+def default_mpc_config() -> MPCConfig:
+    """The shipped ``configs/mpc.yaml`` (frozen, so loaded once per process)."""
+    return load_mpc_config()
+
+
+def _with(section: Any, derived: dict[str, Any]) -> Any:
+    """``section`` with the ``derived`` keys; a section that is no mapping as it is (build names it)."""
+    return {**section, **derived} if isinstance(section, Mapping) else section
+
+
+def _reject_derived_keys(data: dict[str, Any]) -> None:
+    """The keys the loader sets are not a file's to give."""
     for stage in ("human", "robot"):
         if isinstance(data.get(stage), dict) and "geometry" in data[stage]:
             raise ValueError(f"mpc.{stage}.geometry: set the shared top-level `geometry` instead")
@@ -228,10 +273,3 @@ def load_mpc_config(path: str | Path) -> MPCConfig:
                          "(d_cf, body_circle_offset, body_circle_radius); set footprint_margin here")
     if isinstance(data.get("human"), dict) and "robot_limits" in data["human"]:
         raise ValueError("mpc.human.robot_limits: set the robot section's vx_min, vx_max, vy_max, omega_max instead")
-    # integer fields without a declared range (iteration caps, horizons, counts) are >= 1
-    cfg = build(MPCConfig, data, "mpc.", implicit={int: Range(ge=1)})
-    return dataclasses.replace(
-        cfg,
-        human=dataclasses.replace(cfg.human, geometry=cfg.geometry, robot_limits=stage_1_robot_limits(cfg.robot)),
-        robot=dataclasses.replace(cfg.robot, geometry=cfg.geometry),
-    )

@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from guide_env.geometry import body_circles_batch, wrap_angle
 
-from .params import RobotGeometry, RobotMPCParams
+from .params import RobotGeometry, RobotMPCParams, default_mpc_config
 from .solver import ipopt_solver
 
 _FAR = 1e3  # padding points sit this far from the anchors (m)
@@ -110,7 +110,7 @@ class RobotMPC:
     """Tracking MPC of the robot pose; build once, call solve() every control step."""
 
     def __init__(self, params: RobotMPCParams | None = None) -> None:
-        self.params = p = params or RobotMPCParams()
+        self.params = p = params or default_mpc_config().robot
         M, n = p.M, p.n_obstacles
         g = p.geometry
         self._radius = inflate(g.d_s + g.r_d + g.r_obs, p.obstacle_spacing)

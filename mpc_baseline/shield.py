@@ -15,6 +15,7 @@ import numpy as np
 from guide_env.maps import OccupancyGrid
 
 from .loop_params import ShieldParams
+from .params import default_mpc_config
 
 
 class Shield:
@@ -22,7 +23,7 @@ class Shield:
 
     def __init__(self, grid: OccupancyGrid, r_h: float, params: ShieldParams | None = None) -> None:
         self.grid, self.r_h = grid, r_h
-        self.params = params or ShieldParams()
+        self.params = params or default_mpc_config().shield
 
     def trips(self, human: np.ndarray, pose: np.ndarray, velocity: np.ndarray) -> bool:
         """The person at ``human`` with the estimated velocity ``velocity`` (robot frame, the

@@ -16,7 +16,7 @@ from guide_env.maps import OccupancyGrid
 from guide_env.planning import ReferencePath
 
 from .loop_params import RouteParams, SafeStopParams
-from .params import HumanPlannerParams, RobotGeometry
+from .params import HumanPlannerParams, RobotGeometry, default_mpc_config
 from .robot_mpc import body_circles
 from .route import on_route
 
@@ -39,9 +39,9 @@ class SightPose:
                  planner: HumanPlannerParams | None = None, params: SafeStopParams | None = None,
                  route: RouteParams | None = None) -> None:
         self.grid, self.path, self.geometry = grid, path, geometry
-        self.planner = planner or HumanPlannerParams()
-        self.params = params or SafeStopParams()
-        self.route = route or RouteParams()
+        self.planner = planner or default_mpc_config().human
+        self.params = params or default_mpc_config().safe_stop
+        self.route = route or default_mpc_config().route
 
     def aim(self, human: np.ndarray, s_h: float, need: float) -> tuple[np.ndarray, float] | None:
         """The farthest path point within sight_lead of arc s_h that the person's disk reaches in a

@@ -1,8 +1,11 @@
 """The training config (``configs/ppo.yaml``): the zoo-style ``GuideDog-v0`` section and the stages'.
 
-Every section goes through ``guide_env.loader.build``, the project's one loader: an unknown
-key, a value of the wrong type or outside its declared range is a ``ConfigError`` naming the
-dotted key (``GuideDog-v0.n_steps: must be a number, got 'abc'``), and so is malformed YAML.
+The values live in ``configs/ppo.yaml`` alone: these dataclasses declare each key's type and
+range, no defaults (but the SB3 keys of the ``GuideDog-v0`` section, where None is "SB3's
+default"). A user's file is merged onto the shipped one, every key optional. Every section goes
+through ``guide_env.loader.build``, the project's one loader: an unknown key, a value of the
+wrong type or outside its declared range is a ``ConfigError`` naming the dotted key
+(``GuideDog-v0.n_steps: must be a number, got 'abc'``), and so is malformed YAML.
 """
 
 from __future__ import annotations
@@ -17,8 +20,8 @@ from typing import Any
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from guide_env.config import load_env_config
-from guide_env.loader import ConfigError, build, param, read_yaml
+from guide_env.config import CONFIG_DIR, load_env_config
+from guide_env.loader import ConfigError, build, merge, param, read_yaml
 
 ENV_ID = "GuideDog-v0"
 HELD_OUT = ("paper_route",)
@@ -112,11 +115,15 @@ def schedule(value: float | str) -> float | _Linear:
 # ------------------------------------------------------------------------------ sections
 @dataclass
 class PPOSection:
-    """The ``GuideDog-v0`` section (rl-baselines3-zoo's shape); a PPO key left out keeps SB3's default."""
+    """The ``GuideDog-v0`` section (rl-baselines3-zoo's shape); a PPO key (``SB3_KEYS``) left out,
+    or null, keeps SB3's default."""
 
     n_timesteps: int = param(ge=1)
-    n_envs: int = param(1, ge=1)
-    policy: str = param("MlpPolicy", choices=("MlpPolicy",))  # the observation is flat
+    n_envs: int = param(ge=1)
+    policy: str = param(choices=("MlpPolicy",))  # the observation is flat
+    policy_kwargs: dict[str, Any] = param(check=_policy_kwargs_problem)
+    normalize: Any = param(check=_normalize_problem)
+    env_kwargs: dict[str, Any] = param(check=_mapping)
     n_steps: int | None = param(None, ge=2)
     batch_size: int | None = param(None, ge=2)
     n_epochs: int | None = param(None, ge=1)
@@ -128,9 +135,6 @@ class PPOSection:
     vf_coef: float | None = param(None, ge=0)
     max_grad_norm: float | None = param(None, gt=0)
     target_kl: float | None = param(None, gt=0)
-    policy_kwargs: dict[str, Any] = param({}, check=_policy_kwargs_problem)
-    normalize: Any = param(True, check=_normalize_problem)
-    env_kwargs: dict[str, Any] = param({}, check=_mapping)
 
 
 SB3_KEYS = ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learning_rate", "clip_range", "ent_coef",
@@ -139,53 +143,53 @@ SB3_KEYS = ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learnin
 
 @dataclass
 class TrainingConfig:
-    scenarios: list[str] = param(["corridor", "l_turn", "doorway", "random_office"], check=_nonempty)
-    train_seeds: tuple[int, int] = (0, 100_000)
-    office_pool: int = param(8, ge=1)  # random_office maps per training env (generating one costs seconds)
-    shield: bool = True  # PPO's actions pass the learned controllers' braking shield
-    eval_seed: int = param(1_000_000, ge=0)
-    eval_scenarios: list[str] = param(["corridor", "l_turn", "doorway", "random_office"], check=_nonempty)
-    eval_episodes: int = param(4, ge=1)
-    eval_controllers: list[str] = param(["mpc", "elastic", "inelastic"], check=_controllers_problem)
-    seed: int = 0
-    checkpoint_every: int = param(20_000, ge=1)
-    keep_checkpoints: int = param(2, ge=1)
-    workers: int = param(2, ge=1)
+    scenarios: list[str] = param(check=_nonempty)
+    train_seeds: tuple[int, int]
+    office_pool: int = param(ge=1)  # random_office maps per training env (generating one costs seconds)
+    shield: bool  # PPO's actions pass the learned controllers' braking shield
+    eval_seed: int = param(ge=0)
+    eval_scenarios: list[str] = param(check=_nonempty)
+    eval_episodes: int = param(ge=1)
+    eval_controllers: list[str] = param(check=_controllers_problem)
+    seed: int
+    checkpoint_every: int = param(ge=1)
+    keep_checkpoints: int = param(ge=1)
+    workers: int = param(ge=1)
 
 
 @dataclass
 class DemoConfig:
-    expert: str = param("mpc", check=_controller_problem)
-    episodes: int = param(40, ge=1)
-    episodes_per_shard: int = param(1, ge=1)
-    scenarios: list[str] | None = None  # default: training.scenarios (the MPC is slow on random_office)
+    expert: str = param(check=_controller_problem)
+    episodes: int = param(ge=1)
+    episodes_per_shard: int = param(ge=1)
+    scenarios: list[str] | None  # null: training.scenarios (the MPC is slow on random_office)
 
 
 @dataclass
 class BCConfig:
-    epochs: int = param(30, ge=1)
-    batch_size: int = param(256, ge=1)
-    learning_rate: float = param(1e-3, gt=0)
-    vf_coef: float = param(0.5, ge=0)
-    holdout: float = param(0.1, ge=0, lt=1)
-    min_log_std: float = -1.6  # keep some exploration noise for PPO fine-tuning
+    epochs: int = param(ge=1)
+    batch_size: int = param(ge=1)
+    learning_rate: float = param(gt=0)
+    vf_coef: float = param(ge=0)
+    holdout: float = param(ge=0, lt=1)
+    min_log_std: float  # keep some exploration noise for PPO fine-tuning
 
 
 @dataclass
 class DaggerConfig:
-    rounds: int = param(2, ge=0)
-    episodes: int = param(12, ge=1)
-    beta: float = param(0.0, ge=0, le=1)  # probability that the expert's action is applied in round 1 ...
-    beta_decay: float = param(0.5, ge=0, le=1)  # ... times this per further round
-    epochs: int = param(15, ge=1)
-    time_limit: float = param(60.0, gt=0)  # s: a policy that stalls must not cost the expert minutes of labelling
+    rounds: int = param(ge=0)
+    episodes: int = param(ge=1)
+    beta: float = param(ge=0, le=1)  # probability that the expert's action is applied in round 1 ...
+    beta_decay: float = param(ge=0, le=1)  # ... times this per further round
+    epochs: int = param(ge=1)
+    time_limit: float = param(gt=0)  # s: a policy that stalls must not cost the expert minutes of labelling
 
 
 @dataclass
 class FinetuneConfig:
-    bc_coef: float = param(1.0, ge=0)  # lambda at step 0 of PPO, decaying linearly ...
-    bc_decay_steps: int = param(100_000, ge=1)  # ... to 0 here
-    bc_batch_size: int = param(256, ge=1)
+    bc_coef: float = param(ge=0)  # lambda at step 0 of PPO, decaying linearly ...
+    bc_decay_steps: int = param(ge=1)  # ... to 0 here
+    bc_batch_size: int = param(ge=1)
 
 
 @dataclass
@@ -206,15 +210,20 @@ SECTIONS = {"training": TrainingConfig, "demos": DemoConfig, "bc": BCConfig, "da
             "finetune": FinetuneConfig}
 
 
-def load_train_config(path: str | Path) -> TrainConfig:
-    """Parse ``configs/ppo.yaml``; a ``ConfigError`` names what is wrong."""
-    data = read_yaml(path, "training config")
-    if ENV_ID not in data:
-        raise ConfigError(f"training config {path}: lacks the {ENV_ID!r} section (rl-baselines3-zoo shape)")
-    unknown = set(data) - {ENV_ID, *SECTIONS}
-    if unknown:
-        raise ConfigError(f"training config {path}: unknown sections {sorted(unknown)}; allowed: {[ENV_ID, *SECTIONS]}")
-    cfg = TrainConfig(build(PPOSection, data[ENV_ID], f"{ENV_ID}."),
+DEFAULT_CONFIG = CONFIG_DIR / "ppo.yaml"
+
+
+def load_train_config(path: str | Path | None = None) -> TrainConfig:
+    """``configs/ppo.yaml``, the file ``path`` (every key optional) merged onto it; a
+    ``ConfigError`` names what is wrong. A fresh, mutable config on every call."""
+    data = read_yaml(DEFAULT_CONFIG, "training config")
+    if path:
+        user = read_yaml(path, "training config")
+        unknown = set(user) - {ENV_ID, *SECTIONS}
+        if unknown:
+            raise ConfigError(f"training config {path}: unknown sections {sorted(unknown)}; allowed: {[ENV_ID, *SECTIONS]}")
+        data = merge(data, user)
+    cfg = TrainConfig(build(PPOSection, data.get(ENV_ID), f"{ENV_ID}."),
                       *(build(cls, data.get(key), f"{key}.") for key, cls in SECTIONS.items()))
     t = cfg.training
     leaked = set(t.scenarios) & set(HELD_OUT)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import signal
 
 import numpy as np
@@ -14,7 +15,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import train
 from agents.ppo.algorithm import BCRegularisedPPO
-from agents.ppo.config import load_train_config, ppo_kwargs
+from agents.ppo.config import ENV_ID, SB3_KEYS, SECTIONS, PPOSection, load_train_config, ppo_kwargs
 from agents.ppo.scenario_mix import ScenarioMixEnv, _env_thunk
 
 CONFIG = "configs/ppo.yaml"
@@ -56,7 +57,9 @@ def test_bad_config_is_named(tmp_path, edit, match):
     ("GuideDog-v0: {n_timesteps: 10, learning_rate: lin_abc}\n", "GuideDog-v0.learning_rate: must be a number > 0 or lin_NUMBER"),
     ("GuideDog-v0: {n_timesteps: 10, normalize: {clip_obz: 1}}\n", "GuideDog-v0.normalize: has unknown keys ['clip_obz']"),
     ("GuideDog-v0: {n_timesteps: 10, env_kwargs: {episode: {time_limit: abc}}}\n", "env_kwargs.episode.time_limit"),
-    ("GuideDog-v0: {n_steps: 64}\n", "lacks required keys ['n_timesteps']"),
+    ("GuideDog-v0: {n_timesteps: 0}\n", "GuideDog-v0.n_timesteps: must be >= 1, got 0"),
+    ("GuideDog_v0: {n_timesteps: 10}\n", "unknown sections ['GuideDog_v0']"),
+    ("training: {train_seeds: [0, 2000000]}\n", "must be a range below training.eval_seed"),
     ("GuideDog-v0: {n_timesteps: 10}\ndagger: {beta: 2}\n", "dagger.beta: must be in [0, 1]"),
     ("GuideDog-v0: {n_timesteps: 10}\ndemos: {expert: mcp}\n", "demos.expert: must be a controller"),
 ])
@@ -66,6 +69,37 @@ def test_train_py_names_a_bad_config_without_a_traceback(tmp_path, capsys, text,
     assert train.main(["--config", str(path), "--out", str(tmp_path / "run"), "--stage", "ppo"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("cls", [PPOSection, *SECTIONS.values()], ids=lambda c: c.__name__)
+def test_the_yaml_is_the_one_home_of_every_value(cls):
+    """No field has a default of its own but the zoo section's SB3 keys, whose None is "SB3's
+    default"; the shipped file states every other field."""
+    key = ENV_ID if cls is PPOSection else next(k for k, c in SECTIONS.items() if c is cls)
+    with open(CONFIG) as f:
+        stated = yaml.safe_load(f)[key]
+    for f in dataclasses.fields(cls):
+        optional = cls is PPOSection and f.name in SB3_KEYS
+        if optional:
+            assert f.default is None, f.name
+        else:
+            assert f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING, f.name
+            assert f.name in stated, f"configs/ppo.yaml lacks {key}.{f.name}"
+    with pytest.raises(TypeError, match="missing"):
+        cls()
+
+
+def test_a_partial_user_file_merges_onto_the_shipped_one(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text("GuideDog-v0: {n_timesteps: 1000, n_steps: null, env_kwargs: {traction: elastic}}\n"
+                    "bc: {epochs: 3}\n")
+    shipped, cfg = load_train_config(), load_train_config(path)
+    assert (cfg.ppo.n_timesteps, cfg.ppo.n_steps, cfg.env_kwargs, cfg.bc.epochs) == (1000, None, {"traction": "elastic"}, 3)
+    assert "n_steps" not in ppo_kwargs(cfg.ppo)  # null: SB3's default
+    assert cfg.ppo.batch_size == shipped.ppo.batch_size and cfg.bc.holdout == shipped.bc.holdout
+    assert (cfg.training, cfg.demos, cfg.dagger, cfg.finetune) == (shipped.training, shipped.demos, shipped.dagger,
+                                                                   shipped.finetune)
+    assert load_train_config(CONFIG) == shipped
 
 
 def test_zoo_values_reach_ppo_as_given():

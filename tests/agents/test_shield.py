@@ -11,12 +11,12 @@ import pytest
 
 from agents.ppo import ScenarioMixEnv
 from agents.shield import FRACTIONS, BrakingShield
-from guide_env.config import EnvConfig
+from guide_env.config import load_env_config
 from guide_env.controller import ScenarioInfo
 from guide_env.geometry import body_circles
 from guide_env.robot import KinematicLaikago
 from guide_env.scenarios import load_scenario
-from mpc_baseline.params import RobotGeometry
+from mpc_baseline.params import default_mpc_config
 
 DT = 0.05
 
@@ -24,7 +24,7 @@ DT = 0.05
 @pytest.fixture(scope="module")
 def shield_factory():
     scenario = load_scenario("corridor")  # free space y in [1.0, 2.5]
-    cfg = EnvConfig()
+    cfg = load_env_config()
 
     def make() -> BrakingShield:
         return BrakingShield(ScenarioInfo(scenario.name, scenario.grid, np.array(scenario.goal), None, cfg, DT))
@@ -129,11 +129,11 @@ def test_the_shield_circles_are_the_mpc_geometry_and_cover_the_chassis(shield_fa
     """The circle radius is RobotGeometry.r_d (not the env's 0.2 m body circle, which leaves the
     chassis corners out): every corner of the Laikago chassis' bounding box lies inside a circle."""
     shield = shield_factory()
-    assert shield.needed == pytest.approx(RobotGeometry().r_d + 0.05)
-    assert shield.offset == RobotGeometry().circle_offset
+    assert shield.needed == pytest.approx(default_mpc_config().geometry.r_d + 0.05)
+    assert shield.offset == default_mpc_config().geometry.circle_offset
     client = pb.connect(pb.DIRECT)
     try:
-        robot = KinematicLaikago(client, EnvConfig().robot)
+        robot = KinematicLaikago(client, load_env_config().robot)
         robot.reset(0.0, 0.0, 0.0)
         (x0, y0, _), (x1, y1, _) = pb.getAABB(robot.body, -1, physicsClientId=client)
     finally:

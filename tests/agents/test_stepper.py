@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.baselines import StandStill
-from guide_env.config import EnvConfig
+from guide_env.config import load_env_config
 from guide_env.controller import ControllerStepper, ScenarioInfo
 
 
@@ -43,6 +43,6 @@ def test_a_controller_offering_nothing_gets_the_protocols_defaults():
         raise AssertionError("StandStill identifies no one")
 
     stepper = ControllerStepper(StandStill(), forward)
-    stepper.reset(ScenarioInfo("x", None, np.zeros(2), None, EnvConfig(), 0.05))
+    stepper.reset(ScenarioInfo("x", None, np.zeros(2), None, load_env_config(), 0.05))
     assert stepper.act({}).shape == (4,)
     assert stepper.stats() == {} and stepper.planned_series() is None

@@ -1,4 +1,4 @@
-"""configs/env.yaml mirrors the dataclasses, and the loader rejects what it should."""
+"""configs/env.yaml is the one home of the env's values, and the loader rejects what it should."""
 
 import dataclasses
 import math
@@ -7,14 +7,44 @@ import typing
 
 import pytest
 
-from guide_env import config as C
 from guide_env.config import CONFIG_DIR, EnvConfig, load_env_config
 from guide_env.loader import ConfigError, Range, build, param, read_yaml
 
 
-def test_env_yaml_mirrors_the_dataclasses():
-    assert read_yaml(CONFIG_DIR / "env.yaml") == dataclasses.asdict(EnvConfig())
-    assert load_env_config() == EnvConfig()  # and every shipped value is within its range
+def _sections():
+    return [EnvConfig] + [t for t in typing.get_type_hints(EnvConfig).values() if dataclasses.is_dataclass(t)]
+
+
+def test_env_yaml_states_every_setting():
+    """Every field of EnvConfig is a key of configs/env.yaml and every key a field (the loader
+    rejects unknown keys); loading it checks each value against its range."""
+    assert read_yaml(CONFIG_DIR / "env.yaml") == dataclasses.asdict(load_env_config())
+
+
+@pytest.mark.parametrize("cls", _sections(), ids=lambda c: c.__name__)
+def test_the_dataclasses_hold_no_second_default(cls):
+    """configs/env.yaml is the one home of every value: no field has a default of its own."""
+    assert not [f.name for f in dataclasses.fields(cls)
+                if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING]
+    with pytest.raises(TypeError, match="missing"):
+        cls()
+
+
+def test_a_partial_user_file_merges_onto_the_shipped_one(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text("traction: elastic\nrope: {K: 300.0}\n")
+    shipped, cfg = load_env_config(), load_env_config(path, rope={"L0": 0.7})
+    assert (cfg.traction, cfg.rope.K, cfg.rope.L0) == ("elastic", 300.0, 0.7)  # the file, then the keywords
+    assert cfg.rope.damping == shipped.rope.damping and cfg.human == shipped.human
+    (tmp_path / "empty.yaml").write_text("")
+    assert load_env_config(tmp_path / "empty.yaml") == shipped
+
+
+def test_a_user_file_is_checked_like_the_shipped_one(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("rope: {K: -5, stiffness: 1}\n")
+    with pytest.raises(ConfigError, match=r"^rope\.(K: must be > 0|stiffness: unknown key)"):
+        load_env_config(path)
 
 
 @pytest.mark.parametrize(
@@ -69,11 +99,7 @@ def test_good_edge_values_load():
 
 def test_nested_overrides_merge_with_the_file():
     cfg = load_env_config(rope={"K": 300.0})
-    assert cfg.rope.K == 300.0 and cfg.rope.L0 == EnvConfig().rope.L0
-
-
-def _sections():
-    return [EnvConfig] + [t for t in typing.get_type_hints(EnvConfig).values() if dataclasses.is_dataclass(t)]
+    assert cfg.rope.K == 300.0 and cfg.rope.L0 == load_env_config().rope.L0
 
 
 @pytest.mark.parametrize("cls", _sections(), ids=lambda c: c.__name__)
@@ -128,7 +154,21 @@ def test_build_serves_frozen_nested_dataclasses_with_a_prefix():
     assert build(_Outer, {"name": "x", "inner": {"n": 0}}).inner.n == 0  # no implicit range: any int
 
 
+def test_loaded_configs_share_nothing():
+    """EnvConfig is mutable: every load is a fresh one, its lists its own."""
+    a, b = load_env_config(), load_env_config()
+    a.human.step_hz.append(3.0)
+    a.rope.K = 1.0
+    assert b.human.step_hz == load_env_config().human.step_hz != a.human.step_hz and b.rope.K != 1.0
+
+
 def test_list_defaults_are_not_shared():
-    a, b = C.HumanConfig(), C.HumanConfig()
-    a.step_hz.append(3.0)
-    assert b.step_hz == [1.6, 2.0]
+    """param's list defaults (the loader serves classes with defaults too) are copied per instance."""
+
+    @dataclasses.dataclass
+    class _WithList:
+        xs: list[float] = param([1.0, 2.0])
+
+    a, b = _WithList(), _WithList()
+    a.xs.append(3.0)
+    assert b.xs == [1.0, 2.0]

@@ -1,12 +1,19 @@
 """The paper's standing/walking transition, the reaction delay and felt-force filter, the stochastic population."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from guide_env.config import HumanConfig
+from guide_env.config import HumanConfig, load_env_config
 from guide_env.human import SUBJECT_1, SUBJECT_2, HumanModel, HumanParams, transition
 
 T, F_TH, DF = 0.2, 8.0, 15.0  # delta_F * T = 3 N per step
+
+
+def _human(**changes) -> HumanConfig:
+    """configs/env.yaml's human section, ``changes`` made."""
+    return dataclasses.replace(load_env_config().human, **changes)
 
 
 def run(q0, forces):
@@ -38,7 +45,7 @@ def test_scripted_forces_give_the_paper_transitions(q0, forces, expected):
 
 def test_population_spans_the_paper_subjects():
     rng = np.random.default_rng(0)
-    people = [HumanParams.sample(HumanConfig(), rng) for _ in range(400)]
+    people = [HumanParams.sample(_human(), rng) for _ in range(400)]
     alphas = np.array([p.alpha for p in people])
     betas = np.array([p.beta for p in people])
     assert alphas.min() < SUBJECT_1[0] and alphas.max() > SUBJECT_2[0]
@@ -46,7 +53,7 @@ def test_population_spans_the_paper_subjects():
 
 
 def test_walking_speed_is_clamped_at_zero():
-    cfg = HumanConfig()
+    cfg = _human()
     p = HumanParams(alpha=0.0105, beta=-0.2, step_hz=1.8, reaction_delay=0.15, heading_noise=0.0, sway=0.0,
                     hesitation_prob=0.0, hesitation_time=0.0)
     h = HumanModel(cfg, p, 0.05, np.random.default_rng(0))
@@ -57,7 +64,7 @@ def test_walking_speed_is_clamped_at_zero():
 
 def test_paper_human_walks_at_alpha_f_plus_beta_along_the_rope():
     p = HumanParams.paper()
-    h = HumanModel(HumanConfig(), p, 0.05, np.random.default_rng(0))
+    h = HumanModel(_human(), p, 0.05, np.random.default_rng(0))
     for _ in range(40):
         v = h.step(20.0, np.array([0.0, 1.0]))
     assert v[0] == pytest.approx(0.0, abs=1e-9)
@@ -113,7 +120,7 @@ def test_transition_thresholds_scale_with_the_step_and_f_th() -> None:
 def test_a_tension_step_is_acted_on_only_after_the_reaction_delay(delay: float) -> None:
     """A 20 N step at t = 0 (no filter, a decision every control step): the person stands for
     exactly reaction_delay / dt steps, then walks at alpha * 20 + beta."""
-    cfg = HumanConfig(step_T=DT, felt_force_tau=0.0)
+    cfg = _human(step_T=DT, felt_force_tau=0.0)
     p = _person(delay)
     qs, speeds = _run(HumanModel(cfg, p, DT, np.random.default_rng(0)), [20.0] * 12)
     n = round(delay / DT)
@@ -125,7 +132,7 @@ def test_a_tension_step_is_acted_on_only_after_the_reaction_delay(delay: float) 
 def test_a_change_of_pull_reaches_the_walking_speed_one_reaction_delay_later() -> None:
     """Walking at 20 N, the tension steps to 30 N: the speed keeps alpha * 20 + beta for the
     reaction delay (0.2 s, 4 steps), then takes alpha * 30 + beta."""
-    cfg = HumanConfig(step_T=DT, felt_force_tau=0.0)
+    cfg = _human(step_T=DT, felt_force_tau=0.0)
     p = _person(0.2)
     h = HumanModel(cfg, p, DT, np.random.default_rng(0))
     _run(h, [20.0] * 10)
@@ -136,7 +143,7 @@ def test_a_change_of_pull_reaches_the_walking_speed_one_reaction_delay_later() -
 
 def test_the_person_decides_once_per_step_T() -> None:
     """With step_T = 4 control steps, a pull arriving just after a decision waits for the next one."""
-    cfg = HumanConfig(step_T=4 * DT, felt_force_tau=0.0)
+    cfg = _human(step_T=4 * DT, felt_force_tau=0.0)
     qs, _ = _run(HumanModel(cfg, _person(0.0), DT, np.random.default_rng(0)), [0.0] + [20.0] * 8)
     assert qs == [0, 0, 0, 0, 1, 1, 1, 1, 1]
 
@@ -144,7 +151,7 @@ def test_the_person_decides_once_per_step_T() -> None:
 def test_felt_force_is_a_first_order_lag_of_the_tension() -> None:
     """After n steps of a 20 N step the felt force is 20 (1 - (tau / (tau + dt))^n), the implicit
     first-order filter of time constant felt_force_tau; with a fine step it is 63 % there at t = tau."""
-    cfg = HumanConfig(felt_force_tau=0.1)
+    cfg = _human(felt_force_tau=0.1)
     h = HumanModel(cfg, _person(0.0), DT, np.random.default_rng(0))
     for n in range(1, 21):
         h.step(20.0, np.array([1.0, 0.0]))
@@ -158,7 +165,7 @@ def test_felt_force_is_a_first_order_lag_of_the_tension() -> None:
 def test_walking_speed_uses_the_filtered_force_from_reaction_delay_ago() -> None:
     """With the filter (tau 0.1 s) and a 0.1 s delay (2 steps), the speed after step j is alpha times
     the felt force after step j - 2, plus beta: filtered, then delayed."""
-    cfg = HumanConfig(step_T=DT, felt_force_tau=0.1)
+    cfg = _human(step_T=DT, felt_force_tau=0.1)
     p = _person(0.1)
     qs, speeds = _run(HumanModel(cfg, p, DT, np.random.default_rng(0)), [20.0] * 20)
     felt_after = lambda j: 20.0 * (1.0 - (0.1 / (0.1 + DT)) ** (j + 1))  # noqa: E731

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 import guide_env.scenarios as scenarios
-from guide_env.config import EnvConfig
+from guide_env.config import load_env_config
 from guide_env.loader import ConfigError
 from guide_env.maps import MapError
 from guide_env.planning import PlannerParams, ReferencePath, plan_reference_path
@@ -22,14 +22,14 @@ SCENARIO_FILES = sorted(p for p in SCENARIO_DIR.glob("*.yaml") if not p.stem.end
 
 
 def _params() -> PlannerParams:
-    cfg = EnvConfig()
+    cfg = load_env_config()
     r = cfg.robot
     return PlannerParams(d_cf=r.d_cf, robot_circle_radius=r.body_circle_radius, robot_circle_offset=r.body_circle_offset)
 
 
 def _assert_chain_reaches_goal(sc: Scenario, path: ReferencePath) -> None:
     """The planned path starts at the human, ends within the goal tolerance and keeps the human's radius."""
-    cfg = EnvConfig()
+    cfg = load_env_config()
     np.testing.assert_allclose(path.points[0, :2], sc.human_start[:2], atol=1e-6)
     assert np.linalg.norm(path.points[-1, :2] - np.asarray(sc.goal)) < cfg.episode.goal_tolerance
     assert (sc.grid.clearance(path.points[:, :2]) >= cfg.human.radius).all()
@@ -56,7 +56,7 @@ def test_builtin_goal_leaves_room_ahead_for_the_robot(name: str) -> None:
     sc = load_scenario(name)
     end = plan_reference_path(sc.grid, sc.human_start, sc.goal, _params()).points[-1]
     ahead = end[:2] + 1.6 * np.array([np.cos(end[2]), np.sin(end[2])])
-    assert sc.grid.segment_is_free(end[:2], ahead, margin=EnvConfig().robot.body_circle_radius)
+    assert sc.grid.segment_is_free(end[:2], ahead, margin=load_env_config().robot.body_circle_radius)
 
 
 @pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.stem)
@@ -66,7 +66,7 @@ def test_scenario_files_start_clear_of_walls_with_a_reachable_goal(path: Path) -
     sc = load_scenario(str(path))
     assert sc.name == path.stem
     start = np.array(sc.human_start[:2])
-    assert sc.grid.clearance(start) >= EnvConfig().human.radius
+    assert sc.grid.clearance(start) >= load_env_config().human.radius
     assert sc.grid.is_free(np.array(sc.goal)) and sc.grid.connected(start, np.array(sc.goal))
     assert sc.robot_start is None or sc.grid.is_free(np.array(sc.robot_start[:2]))
 
@@ -82,7 +82,7 @@ def test_random_office_seeds_are_feasible(seed: int) -> None:
     """Each office is named by its seed, starts the human clear of walls and has a route the chain can follow."""
     sc = random_office(seed)
     assert sc.name == f"random_office:{seed}" and sc.robot_start is None
-    assert sc.grid.clearance(np.array(sc.human_start[:2])) >= EnvConfig().human.radius
+    assert sc.grid.clearance(np.array(sc.human_start[:2])) >= load_env_config().human.radius
     assert -np.pi <= sc.human_start[2] <= np.pi
     _assert_chain_reaches_goal(sc, plan_reference_path(sc.grid, sc.human_start, sc.goal, _params()))
 
@@ -125,7 +125,7 @@ def test_check_scenario_keeps_every_robot_body_circle_its_radius_off_the_walls()
     """A robot_start whose centre is free but whose body circles reach 0.05 m into the wall is an
     error (it used to load and end at step 1 as a collision); one a radius clear loads."""
     grid, _ = _builtin("corridor")  # free space y in [1.0, 2.5]
-    r = EnvConfig().robot.body_circle_radius
+    r = load_env_config().robot.body_circle_radius
     assert check_scenario(Scenario("corridor", grid, (2.0, 1.75, 0.0), (12.0, 1.75), robot_start=(4.0, 1.0 + r + 0.05, 0.0)))
     with pytest.raises(MapError, match=r"robot_start \(4\.0, 1\.15, 0\.0\) puts a body circle 0\.1\d m from a wall, "
                                        r"closer than its radius 0\.2 m"):
@@ -138,7 +138,7 @@ def test_check_scenario_keeps_every_robot_body_circle_its_radius_off_the_walls()
 def test_check_scenario_rejects_a_robot_start_overlapping_the_person() -> None:
     """A body circle closer to human_start than human radius + body circle radius (0.5 m) is an error."""
     grid, _ = _builtin("corridor")
-    cfg = EnvConfig()
+    cfg = load_env_config()
     reach = cfg.human.radius + cfg.robot.body_circle_radius + cfg.robot.body_circle_offset  # centre to centre
     ok = Scenario("corridor", grid, (2.0, 1.75, 0.0), (12.0, 1.75), robot_start=(2.0 + reach + 0.01, 1.75, 0.0))
     assert check_scenario(ok) is ok

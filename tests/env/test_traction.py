@@ -6,7 +6,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from guide_env.config import FcdConfig, RobotConfig, RopeConfig
+from guide_env.config import load_env_config
 from guide_env.robot import KinematicLaikago
 from guide_env.traction import Traction, rope_forces, rope_tension
 
@@ -32,7 +32,7 @@ def test_rope_forces_are_equal_and_opposite_along_the_rope():
 def _step_response(f0: float, f1: float, seconds: float = 1.5):
     """Hold the chain at a fixed distance and step the commanded force."""
     rng = np.random.default_rng(0)
-    tr = Traction("fcd", RopeConfig(), FcdConfig(), DT)
+    tr = Traction("fcd", load_env_config().rope, load_env_config().fcd, DT)
     tr.reset(0.3)
     distance = 0.3 + 0.8 + f0 / 200 + 0.05
     measure = lambda f: f + 0.3 * rng.standard_normal()  # noqa: E731
@@ -53,12 +53,12 @@ def test_fcd_force_step_meets_the_design_figures():
 
 def test_fcd_reel_respects_speed_and_travel_limits():
     forces, tr = _step_response(10.0, 200.0, seconds=2.0)
-    assert tr.state.string_length == pytest.approx(FcdConfig().s_min)
-    assert abs(tr.state.reel_speed) <= FcdConfig().reel_speed_max + 1e-12
+    assert tr.state.string_length == pytest.approx(load_env_config().fcd.s_min)
+    assert abs(tr.state.reel_speed) <= load_env_config().fcd.reel_speed_max + 1e-12
 
 
 def test_hold_mode_locks_the_reel():
-    tr = Traction("fcd", RopeConfig(), FcdConfig(hold=True), DT)
+    tr = Traction("fcd", load_env_config().rope, load_env_config(fcd={"hold": True}).fcd, DT)
     tr.reset(0.3)
     tr.command = 30.0
     for _ in range(240):
@@ -71,7 +71,7 @@ def robot():
     client = pb.connect(pb.DIRECT)
     pb.setGravity(0, 0, 0, physicsClientId=client)
     pb.setPhysicsEngineParameter(fixedTimeStep=DT, physicsClientId=client)
-    r = KinematicLaikago(client, RobotConfig())
+    r = KinematicLaikago(client, load_env_config().robot)
     r.reset(0.0, 0.0, 0.0)
     yield r, client
     pb.disconnect(client)
@@ -94,4 +94,4 @@ def test_a_50N_backward_pull_slows_the_robot_by_5_to_20_percent(robot):
 
 
 def test_a_pull_beyond_the_drive_limit_drags_the_robot(robot):
-    assert _steady_speed(robot, RobotConfig().drive_force_max + 30.0) < 0.0
+    assert _steady_speed(robot, load_env_config().robot.drive_force_max + 30.0) < 0.0

@@ -11,7 +11,7 @@ import pytest
 
 import guide_env  # noqa: F401
 from agents.evaluation import planned_metrics
-from guide_env.config import HumanConfig
+from guide_env.config import load_env_config
 
 ROOT = Path(__file__).resolve().parents[2]
 TRUTH = re.compile(r"""\[\s*["']truth["']\s*\]|\.get\(\s*["']truth["']|["']human_params["']\s*\]""")
@@ -63,7 +63,7 @@ def test_f_max_is_read_from_the_env_config_by_metric_and_planner() -> None:
 
 def test_the_planned_row_counts_a_planned_stop() -> None:
     """Pull at 15 N, drop to 2 N for 2 s (a stop), pull again: walk, stand, walk."""
-    dt, human = 0.05, HumanConfig()
+    dt, human = 0.05, load_env_config().human
     force = np.r_[np.linspace(0, 15, 40), np.full(40, 15.0), np.full(40, 2.0), np.full(60, 15.0)]
     direction = np.zeros(len(force))
     m = planned_metrics({"t": np.arange(len(force)) * dt, "force": force, "direction": direction}, dt, human)

@@ -5,10 +5,10 @@ import pytest
 
 from mpc_checks import SUBJECTS, check_plan, robot_step_excess, wall
 from mpc_baseline.human_planner import HumanMotionPlanner, next_state
-from mpc_baseline.params import HumanPlannerParams
+from mpc_baseline.params import default_mpc_config
 from mpc_baseline.solver import PlanFailed
 
-P = HumanPlannerParams()
+P = default_mpc_config().human
 
 
 @pytest.fixture(scope="module")

@@ -1,16 +1,57 @@
 import dataclasses
+import typing
 from pathlib import Path
 
 import pytest
 import yaml
 
-from mpc_baseline.params import MPCConfig, RobotGeometry, load_mpc_config
+from guide_env.config import load_env_config
+from mpc_baseline import loop_params, params
+from mpc_baseline.params import MPCConfig, default_mpc_config, load_mpc_config
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "mpc.yaml"
+CLASSES = [c for m in (params, loop_params) for c in vars(m).values()
+           if dataclasses.is_dataclass(c) and c.__module__ == m.__name__]
 
 
-def test_yaml_mirrors_dataclass_defaults():
-    assert load_mpc_config(CONFIG) == MPCConfig()
+def test_the_shipped_config_is_the_default():
+    assert load_mpc_config(CONFIG) == load_mpc_config() == default_mpc_config()
+    assert default_mpc_config() is default_mpc_config()  # frozen: loaded once
+
+
+@pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
+def test_the_dataclasses_hold_no_second_default(cls):
+    """configs/mpc.yaml is the one home of every value (the loader sets the rest): no field of
+    the MPC's dataclasses has a default of its own."""
+    assert not [f.name for f in dataclasses.fields(cls)
+                if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING]
+    with pytest.raises(TypeError, match="missing"):
+        cls()
+
+
+def test_every_section_class_is_checked():
+    hints = typing.get_type_hints(MPCConfig)
+    assert set(hints.values()) <= set(CLASSES) and len(CLASSES) == 11
+
+
+def test_a_partial_user_file_merges_onto_the_shipped_one(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text("human: {N: 10, ipopt: {max_iter: 7}}\nshield: {margin: 0.05}\n")
+    shipped, cfg = default_mpc_config(), load_mpc_config(path)
+    assert (cfg.human.N, cfg.human.ipopt.max_iter, cfg.shield.margin) == (10, 7, 0.05)
+    assert cfg.human.ipopt.tol == shipped.human.ipopt.tol and cfg.human.T == shipped.human.T
+    assert cfg.shield.horizon == shipped.shield.horizon and cfg.robot == shipped.robot
+    assert dataclasses.replace(cfg, human=shipped.human, shield=shipped.shield) == shipped
+    (tmp_path / "empty.yaml").write_text("")
+    assert load_mpc_config(tmp_path / "empty.yaml") == shipped
+
+
+def test_the_loader_sets_what_comes_from_elsewhere():
+    env, cfg = load_env_config(), default_mpc_config()
+    assert cfg.human.F_max == env.human.F_max  # the one comfort limit
+    assert cfg.geometry == cfg.human.geometry == cfg.robot.geometry
+    assert (cfg.geometry.d_cf, cfg.geometry.circle_offset) == (env.robot.d_cf, env.robot.body_circle_offset)
+    assert cfg.geometry.r_d == round(env.robot.body_circle_radius + cfg.geometry.footprint_margin, 9)
 
 
 @pytest.mark.parametrize(
@@ -58,11 +99,10 @@ def test_the_footprint_is_the_envs_alone(tmp_path, key):
 
 
 def test_the_mpc_circles_are_the_envs_grown_by_the_margin():
-    from guide_env.config import RobotConfig
-
-    g = RobotGeometry().for_robot(RobotConfig(d_cf=0.4, body_circle_offset=0.2, body_circle_radius=0.25))
+    robot = dataclasses.replace(load_env_config().robot, d_cf=0.4, body_circle_offset=0.2, body_circle_radius=0.25)
+    g = default_mpc_config().geometry.for_robot(robot)
     assert (g.d_cf, g.circle_offset, g.r_d) == (0.4, 0.2, 0.285)
-    assert RobotGeometry().for_robot(RobotConfig()).r_d == 0.235  # bit-identical to the former literal
+    assert g.for_robot(load_env_config().robot).r_d == 0.235  # bit-identical to the former literal
 
 
 def test_stage_1_plans_within_stage_2s_velocity_limits(tmp_path):
@@ -87,13 +127,22 @@ def _fields(obj, prefix: str = "") -> set[str]:
 
 
 def test_yaml_states_every_setting():
-    """configs/mpc.yaml names every field of MPCConfig, the controller's parts included (and,
-    by the test above, with the dataclasses' defaults), except those set from elsewhere."""
+    """configs/mpc.yaml names every field of MPCConfig, the controller's parts included, except
+    those the loader sets from elsewhere; and the loaded values are the file's."""
     data = yaml.safe_load(CONFIG.read_text())
     # the env's human.F_max; the robot section's limits; the env's robot footprint
     derived = {"human.F_max", "human.robot_limits", "geometry.d_cf", "geometry.circle_offset", "geometry.r_d"}
     shared = ("human.geometry.", "robot.geometry.")  # the top-level geometry section
-    assert _leaves(data) == {f for f in _fields(MPCConfig()) if f not in derived and not f.startswith(shared)}
+    cfg = default_mpc_config()
+    assert _leaves(data) == {f for f in _fields(cfg) if f not in derived and not f.startswith(shared)}
     for section in ("route", "guidance", "safe_stop", "shield", "arrival"):
         assert section in data
+    for key in _leaves(data):
+        value = cfg
+        for part in key.split("."):
+            value = getattr(value, part)
+        stated = data
+        for part in key.split("."):
+            stated = stated[part]
+        assert (list(value) if isinstance(value, tuple) else value) == stated, key
 

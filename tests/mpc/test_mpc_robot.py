@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from mpc_baseline.params import RobotMPCParams
+from mpc_baseline.params import default_mpc_config
 from mpc_baseline.robot_mpc import RobotMPC, body_circles
 
-P = RobotMPCParams()
+P = default_mpc_config().robot
 
 
 @pytest.fixture(scope="module")

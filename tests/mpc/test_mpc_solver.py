@@ -7,12 +7,12 @@ import shutil
 import numpy as np
 import pytest
 
-from mpc_baseline.params import RobotMPCParams
+from mpc_baseline.params import default_mpc_config
 from mpc_baseline.robot_mpc import RobotMPC
 
 
 def robot_mpc(compiled: bool) -> RobotMPC:
-    p = RobotMPCParams()
+    p = default_mpc_config().robot
     return RobotMPC(dataclasses.replace(p, ipopt=dataclasses.replace(p.ipopt, compiled=compiled)))
 
 
@@ -51,12 +51,14 @@ def test_no_compiler_falls_back_with_a_warning(tmp_path, monkeypatch):
 _SOLVE_LOOP = """
 import signal, sys
 import casadi as ca
-from mpc_baseline.params import IpoptOptions
+import dataclasses
+from mpc_baseline.params import default_mpc_config
 from mpc_baseline.solver import ipopt_solver
 signal.signal(signal.SIGINT, signal.default_int_handler)  # a background shell may have it ignored
 x = ca.SX.sym("x", 400)
 nlp = {"x": x, "f": ca.sum1(100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2), "g": ca.sum1(x ** 2)}
-solver = ipopt_solver("slow", nlp, IpoptOptions(max_iter=3000, warm_start=False, compiled=False))
+solver = ipopt_solver("slow", nlp, dataclasses.replace(default_mpc_config().human.ipopt, max_iter=3000, warm_start=False,
+                                                       compiled=False))
 print("solving", flush=True)
 while True:
     solver(x0=[-1.2] * 400, lbg=0, ubg=400)
