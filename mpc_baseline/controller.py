@@ -40,16 +40,13 @@ from .arrival import Arrival
 from .guidance import Guidance
 from .human_planner import HumanMotionPlanner
 from .identification import IdentificationManoeuvre
-from .params import MPCConfig, load_mpc_config
+from .params import DEFAULT_CONFIG, MPCConfig, load_mpc_config
 from .robot_mpc import RobotMPC
 from .route import MapPoints, Route, path_planner_params
 from .safe_stop import SafeStop
 from .shield import Shield
 from .sight import SightPose
 from .stages import RobotStage, cached_solver, planner_params
-
-DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "mpc.yaml"
-
 
 class Mode(enum.Enum):
     """What the controller does this control step."""
