@@ -30,7 +30,7 @@ from guide_env.geometry import (
 from guide_env.human import HumanModel, HumanParams
 from guide_env.maps import MapError
 from guide_env.observation import FLAT_KEYS, ObservationBuilder, observation_space
-from guide_env.planning import PlannerParams, plan_reference_path
+from guide_env.planning import PlannerParams, episode_reference_path
 from guide_env.robot import KinematicLaikago
 from guide_env.scenarios import Scenario, load_scenario
 from guide_env.sensors import Lidar, LoadCell, detect_human, localize
@@ -117,7 +117,7 @@ class GuideEnv(gym.Env):
             self._build_world(scenario)
         self.scenario = scenario
         hx, hy, hth = scenario.human_start
-        self.path = plan_reference_path(scenario.grid, (hx, hy, hth), scenario.goal, self._planner_params())
+        self.path = episode_reference_path(scenario.grid, (hx, hy, hth), scenario.goal, self._planner_params())
         rx, ry, ryaw = self._place(scenario)
         self.robot.reset(rx, ry, ryaw)
         pb.resetBasePositionAndOrientation(self.human_body, [hx, hy, self.cfg.human.height / 2], [0, 0, 0, 1], physicsClientId=self.client)

@@ -214,6 +214,11 @@ def _static_ok(lat: _Lattice, off: np.ndarray, u: np.ndarray, kcs: np.ndarray) -
     return human[:, None] & circ[:, :nc] & circ[:, nc:] & (lat.cfg_l[None, :] < free[:, None])
 
 
+def walkable_steps(lat: _Lattice, off: np.ndarray, u: np.ndarray, kcs: np.ndarray) -> np.ndarray:
+    """ok[i]: the person alone can step to heading kcs[i] (their clearance along the step)."""
+    return (lat.lookup(u + off[kcs, :lat.n_step]) >= lat.p.human_clearance).all(axis=1)
+
+
 @dataclass(frozen=True)
 class _Frame:
     """The lattice turned to one search's start heading (padded-grid cell units): what

@@ -14,11 +14,22 @@ is one to two orders of magnitude faster (1.5 costs < 3 % of length on the built
 The lattice (clearance lookups, precomputed samples, the geodesic heuristic) and the test of
 which steps the robot can follow are :mod:`guide_env.lattice`.
 
+Where the robot and rope cannot follow a step the person can walk (a narrow bend, a door
+opening sideways off a corridor), the search may take a stop edge (``stop_cost`` set): the
+person stands, the robot repositions, and the person walks on in any direction, as a standing
+person turns on the spot towards the pull (``start_turn``). The robot's move is not checked,
+only its pose for the next step. It costs two state changes (``stop_cost``, m), so a route
+stops only where no walk of that much less length passes; the path's ``stops`` are where the
+person stands. The env's path (:func:`episode_reference_path`) falls back to the person's alone
+(``robot_check=False``) where no route lets the robot and rope follow: whether they can is the
+controller's problem.
+
 Controllers replan by calling :func:`replan` (the same function) with the current human pose.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 from dataclasses import dataclass, field
@@ -27,7 +38,7 @@ import numpy as np
 from scipy import ndimage
 
 from guide_env.geometry import body_circles_batch, segment_projections, wrap_float
-from guide_env.lattice import _Expansion, _Frame, _Lattice, _lattice, _successors
+from guide_env.lattice import _Expansion, _Frame, _Lattice, _lattice, _successors, walkable_steps
 from guide_env.maps import OccupancyGrid
 
 _GEODESIC_OVERESTIMATE = 1.03  # bound on how much the distance graph overestimates (see lattice._grid_distance)
@@ -65,6 +76,8 @@ class PlannerParams:
     resample_spacing: float = 0.2  # output spacing, the human step
     smooth_sigma: float = 0.3  # Gaussian smoothing (m of arc) of the output; 0 turns it off
     max_expansions: int = 150_000  # ~15 s of search before giving up
+    # m, the cost of a stop edge (two state changes: stand, walk on); None plans no stops
+    stop_cost: float | None = None
 
     def __post_init__(self) -> None:
         positive = ("step_length", "heading_increment", "max_dtheta", "start_turn", "human_radius", "d_cf",
@@ -90,6 +103,8 @@ class PlannerParams:
             raise ValueError("PlannerParams.robot_yaw_offsets must be non-empty and within +-pi/2")
         if self.goal_tolerance is not None and not self.goal_tolerance > 0:
             raise ValueError(f"PlannerParams.goal_tolerance must be > 0, got {self.goal_tolerance}")
+        if self.stop_cost is not None and not self.stop_cost >= 0:
+            raise ValueError(f"PlannerParams.stop_cost must be >= 0 or None, got {self.stop_cost}")
         if self.max_expansions < 1:
             raise ValueError("PlannerParams.max_expansions must be >= 1")
 
@@ -108,9 +123,11 @@ class PlannerParams:
 
 @dataclass(frozen=True, eq=False)
 class ReferencePath:
-    """A human reference path: ``points`` (n, 3) = (x, y, heading), ``arc_length`` (n,) from 0."""
+    """A human reference path: ``points`` (n, 3) = (x, y, heading), ``arc_length`` (n,) from 0;
+    ``stops`` the arc lengths (m, ascending) where the person stands while the robot repositions."""
 
     points: np.ndarray
+    stops: tuple[float, ...] = ()
     arc_length: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -120,6 +137,11 @@ class ReferencePath:
         seg = np.hypot(*np.diff(pts[:, :2], axis=0).T)
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "arc_length", np.concatenate([[0.0], np.cumsum(seg)]))
+        object.__setattr__(self, "stops", tuple(sorted(float(s) for s in self.stops)))
+
+    def next_stop(self, s: float) -> float | None:
+        """The first stop at or beyond arc length s, None if none is left."""
+        return next((stop for stop in self.stops if stop >= s), None)
 
     @property
     def length(self) -> float:
@@ -189,7 +211,8 @@ def plan_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray
     """A* reference path for the human from ``start`` (x, y, heading) to ``goal`` (x, y).
 
     Raises PlanningError if the start or goal lacks clearance, no walkable corridor connects
-    them, or no route lets the robot and rope follow.
+    them, or (with ``robot_check``) no route lets the robot and rope follow, even with stops if
+    ``stop_cost`` allows them.
     """
     start = _as_vector(start, 3, "start (x, y, heading)")
     goal = _as_vector(goal, 2, "goal (x, y)")
@@ -206,16 +229,31 @@ def plan_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray
         raise PlanningError(f"goal ({goal[0]:.2f}, {goal[1]:.2f}) is unreachable from start "
                             f"({start[0]:.2f}, {start[1]:.2f}): no corridor with {need:.2f} m of "
                             "clearance connects them")
-    nodes = _astar(lat, start, goal, dist if params.heuristic == "geodesic" else None)
-    return _finish(lat, nodes, goal)
+    nodes, stops = _astar(lat, start, goal, dist if params.heuristic == "geodesic" else None)
+    return _finish(lat, nodes, goal, stops)
+
+
+def episode_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray,
+                           params: PlannerParams) -> ReferencePath:
+    """The env's reference path: the route the robot and rope can follow where there is one,
+    else the person's alone (``robot_check`` off), so that every scenario a person can walk is
+    an episode. Raises PlanningError only if no person can walk from start to goal."""
+    try:
+        return plan_reference_path(grid, start, goal, params)
+    except PlanningError:
+        if not params.robot_check:
+            raise
+    return plan_reference_path(grid, start, goal, dataclasses.replace(params, robot_check=False))
 
 
 # Controllers call this each time they replan, with the current human pose as the start.
 replan = plan_reference_path
 
 
-def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray, dist: np.ndarray | None) -> np.ndarray:
-    """Lattice A*; returns the node poses (n, 3) from start to the node that reached the goal."""
+def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray,
+           dist: np.ndarray | None) -> tuple[np.ndarray, list[int]]:
+    """Lattice A*: the node poses (n, 3) from start to the node that reached the goal, and the
+    indices of the nodes where the person stands (a stop edge leaves them)."""
     p, grid = lat.p, lat.grid
     inc, L, tol, res = p.heading_increment, p.step_length, p.tolerance, lat.res
     theta0 = float(start[2])
@@ -247,47 +285,65 @@ def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray, dist: np.ndarray 
 
     pb = p.position_bin
     nby, nbx = (int(math.ceil(n * res / pb)) + 1 for n in lat.field.shape)
-    best_g = np.full((nby, nbx, lat.n_head), np.inf)
-    closed = np.zeros((nby, nbx, lat.n_head), dtype=bool)
     cos_t, sin_t = e[:, 0].tolist(), e[:, 1].tolist()
     n_head = lat.n_head
-    # Node storage: position, heading index, robot configuration, parent, cost so far.
+    stops_allowed = p.robot_check and p.stop_cost is not None
+    # The search state is the position bin and heading; with stops, the robot configuration
+    # too: a stop repositions the robot, so a bin reached by walking with one configuration
+    # must not close it to the other that a stop gives.
+    n_cfg = len(lat.cfg_l) if stops_allowed else 1
+    best_g: dict[int, float] = {}
+    closed: set[int] = set()
+
+    def state(bx: int, by: int, k: int, cfg: int) -> int:
+        return ((by * nbx + bx) * n_head + k) * n_cfg + (cfg if stops_allowed else 0)
+    # Node storage: position, heading index, robot configuration, parent, cost so far, and
+    # whether its parent edge is a stop edge.
     xs, ys, ks, cfgs, parents, gs = [float(start[0])], [float(start[1])], [0], [0], [-1], [0.0]
+    stopped = [False]
     heap = [(h(xs[0], ys[0]), 0.0, 0)]  # (f, -g, node): ties go deepest first
     expansions = 0
     while heap:
         _, _, i = heapq.heappop(heap)
         x, y, k = xs[i], ys[i], ks[i]
-        bx, by = int((x - ox) / pb), int((y - oy) / pb)
-        if closed[by, bx, k]:
+        key = state(int((x - ox) / pb), int((y - oy) / pb), k, cfgs[i])
+        if key in closed:
             continue
-        closed[by, bx, k] = True
+        closed.add(key)
         if math.hypot(gx - x, gy - y) <= tol:
-            out = []
+            ids = []
             while i >= 0:
-                out.append((xs[i], ys[i], theta0 + ks[i] * inc))
+                ids.append(i)
                 i = parents[i]
-            return np.array(out[::-1])
+            ids.reverse()
+            out = np.array([(xs[j], ys[j], theta0 + ks[j] * inc) for j in ids])
+            return out, [n for n in range(len(ids) - 1) if stopped[ids[n + 1]]]
         expansions += 1
         if expansions > p.max_expansions:
             break
         u = np.array([(x - ox) / res, (y - oy) / res])
         g = gs[i]
         kcs = (k + lat.turns) % n_head if i else lat.start_turns
-        for kc, cfg in _successors(frame, _Expansion(u, k, kcs, cfgs[i] if i else None)):
+        children = [(kc, cfg, False) for kc, cfg in _successors(frame, _Expansion(u, k, kcs, cfgs[i] if i else None))]
+        if stops_allowed and i and len(children) < int(walkable_steps(lat, frame.off, u, kcs).sum()):
+            # the robot or rope blocks a step the person can take: offer the stop edge
+            children += [(kc, cfg, True) for kc, cfg in _successors(frame, _Expansion(u, k, lat.start_turns, None))]
+        for kc, cfg, stop in children:
             nx, ny = x + L * cos_t[kc], y + L * sin_t[kc]
-            cbx, cby = int((nx - ox) / pb), int((ny - oy) / pb)
-            ng = g + lat.step_cost[(kc - k) % n_head]
-            if closed[cby, cbx, kc] or ng >= best_g[cby, cbx, kc]:
+            child = state(int((nx - ox) / pb), int((ny - oy) / pb), kc, cfg)
+            ng = g + lat.step_cost[(kc - k) % n_head] + (p.stop_cost if stop else 0.0)
+            if child in closed or ng >= best_g.get(child, math.inf):
                 continue
             hn = h(nx, ny)
             if hn == math.inf:  # cut off from the goal region: a dead end
                 continue
-            best_g[cby, cbx, kc] = ng
+            best_g[child] = ng
             xs.append(nx), ys.append(ny), ks.append(kc), cfgs.append(cfg), parents.append(i), gs.append(ng)
+            stopped.append(stop)
             heapq.heappush(heap, (ng + hn, -ng, len(xs) - 1))
     why = (f"search stopped after {p.max_expansions} expansions (raise PlannerParams.max_expansions)"
-           if heap else "every walkable route has a bend too tight for the robot and rope to follow")
+           if heap else "every walkable route has a bend too tight for the robot and rope to follow"
+           + ("" if stops_allowed else " (PlannerParams.stop_cost lets the person stop while the robot repositions)"))
     raise PlanningError(f"no reference path from ({start[0]:.2f}, {start[1]:.2f}) to ({gx:.2f}, {gy:.2f}): {why}")
 
 
@@ -330,8 +386,9 @@ def _path_ok(lat: _Lattice, xy: np.ndarray) -> bool:
     return bool(ok.any(axis=1).all())
 
 
-def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray) -> ReferencePath:
-    """Append the exact goal if it keeps the heading bound, resample, smooth where it stays safe."""
+def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int]) -> ReferencePath:
+    """Append the exact goal if it keeps the heading bound, resample, smooth where it stays safe
+    (never across a stop: the person turns there on the spot); ``stops`` are node indices."""
     p, grid = lat.p, lat.grid
     xy = nodes[:, :2]
     last = goal - xy[-1]
@@ -339,6 +396,17 @@ def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray) -> ReferencePath
         turn = abs(wrap_float(math.atan2(last[1], last[0]) - nodes[-1, 2]))
         if turn <= p.max_dtheta + 1e-9 and grid.segment_is_free(xy[-1], goal, margin=p.human_clearance):
             xy = np.vstack([xy, goal])
+    bounds = [0, *stops, len(xy) - 1]  # each stop node ends one piece and starts the next
+    out_pieces = [_smooth_piece(lat, xy[a:b + 1]) for a, b in zip(bounds[:-1], bounds[1:])]
+    out = np.vstack([out_pieces[0], *[piece[1:] for piece in out_pieces[1:]]])
+    path = ReferencePath(np.column_stack([out, _headings(out, float(nodes[0, 2]))]))
+    ends = np.cumsum([0.0, *[float(np.hypot(*np.diff(piece, axis=0).T).sum()) for piece in out_pieces]])
+    return ReferencePath(path.points, stops=tuple(ends[1:-1]))
+
+
+def _smooth_piece(lat: _Lattice, xy: np.ndarray) -> np.ndarray:
+    """One stretch between stops resampled, and smoothed where that stays safe."""
+    p = lat.p
     out = _resample(xy, p.resample_spacing)
     if p.smooth_sigma > 0 and len(out) > 3:
         sm = ndimage.gaussian_filter1d(out, p.smooth_sigma / p.resample_spacing, axis=0, mode="nearest")
@@ -346,4 +414,4 @@ def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray) -> ReferencePath
         sm = _resample(sm, p.resample_spacing)
         if _path_ok(lat, sm):
             out = sm
-    return ReferencePath(np.column_stack([out, _headings(out, float(nodes[0, 2]))]))
+    return out

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from guide_env.canvas import Canvas
 from guide_env.config import CONFIG_DIR, RobotConfig, load_env_config
 from guide_env.fileio import atomic_write_text
 from guide_env.geometry import body_circles
@@ -24,7 +25,6 @@ from guide_env.maps import MapError, OccupancyGrid, load_map, save_map
 
 SCENARIO_DIR = CONFIG_DIR / "scenarios"
 BUILTINS = ("corridor", "l_turn", "doorway", "paper_route")
-RESOLUTION = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,9 +47,16 @@ def scenario_problem(name_or_path: str) -> str | None:
         except ValueError:
             return "the random_office seed must be an integer (random_office:SEED)"
         return None
-    if Path(name_or_path).is_file():
+    from guide_env.narrow import narrow_problem  # it imports this module
+
+    narrow = narrow_problem(name_or_path)
+    if narrow is not None and narrow:
+        return narrow
+    if narrow is None or Path(name_or_path).is_file():
         return None
-    return f"unknown scenario (built-ins: {', '.join(BUILTINS)}, random_office[:SEED]; else the path of a scenario YAML)"
+    return (f"unknown scenario (built-ins: {', '.join(BUILTINS)}, random_office[:SEED], the narrow suite "
+            "(bend_IN_OUT, side_door_DOOR_CORRIDOR, u_turn, pillar_GAP, paper_route_v2: guide_env/narrow.py); "
+            "else the path of a scenario YAML)")
 
 
 def load_scenario(name_or_path: str, seed: int | None = None, robot: RobotConfig | None = None,
@@ -57,7 +64,7 @@ def load_scenario(name_or_path: str, seed: int | None = None, robot: RobotConfig
     """A built-in name, ``random_office[:SEED]``, or the path of a scenario YAML.
 
     ``random_office`` is seed ``seed`` (0 if None); ``random_office:SEED`` is SEED, whatever
-    ``seed``. ``robot`` and ``human_radius`` (default: RobotConfig's and HumanConfig's) check the starts.
+    ``seed``. ``robot`` and ``human_radius`` (default: configs/env.yaml's) check the starts.
     """
     problem = scenario_problem(name_or_path)
     if problem:
@@ -65,6 +72,10 @@ def load_scenario(name_or_path: str, seed: int | None = None, robot: RobotConfig
     if name_or_path == "random_office" or name_or_path.startswith("random_office:"):
         _, _, fixed = name_or_path.partition(":")
         return random_office(int(fixed) if fixed else 0 if seed is None else seed)
+    from guide_env.narrow import narrow_problem, narrow_scenario
+
+    if narrow_problem(name_or_path) is None:
+        return check_scenario(narrow_scenario(name_or_path), human_radius, robot)
     path = SCENARIO_DIR / f"{name_or_path}.yaml" if name_or_path in BUILTINS else Path(name_or_path)
     try:
         data = read_yaml(path, what="scenario file")
@@ -101,7 +112,7 @@ def _vector(value: object, n: int, key: str, path: Path) -> tuple[float, ...]:
 def check_scenario(sc: Scenario, human_radius: float | None = None, robot: RobotConfig | None = None) -> Scenario:
     """Reject starts inside obstacles or closer to a wall than the body (the human's disk, each
     of the robot's body circles), a robot that overlaps the human, and goals the human cannot
-    reach. ``human_radius`` and ``robot`` default to HumanConfig's and RobotConfig's."""
+    reach. ``human_radius`` and ``robot`` default to configs/env.yaml's."""
     human_radius = load_env_config().human.radius if human_radius is None else human_radius
     robot = load_env_config().robot if robot is None else robot
     grid = sc.grid
@@ -136,34 +147,6 @@ def check_scenario(sc: Scenario, human_radius: float | None = None, robot: Robot
     return sc
 
 
-class _Canvas:
-    """Carves free rectangles out of unknown space: walls are whatever borders free cells."""
-
-    def __init__(self, width: float, height: float, resolution: float = RESOLUTION) -> None:
-        self.res = resolution
-        self.free = np.zeros((round(height / resolution), round(width / resolution)), dtype=bool)
-        self.occupied = np.zeros_like(self.free)
-
-    def _slices(self, x0: float, x1: float, y0: float, y1: float) -> tuple[slice, slice]:
-        r = self.res
-        return slice(round(y0 / r), round(y1 / r)), slice(round(x0 / r), round(x1 / r))
-
-    def carve(self, x0: float, x1: float, y0: float, y1: float) -> None:
-        self.free[self._slices(x0, x1, y0, y1)] = True
-
-    def block(self, x0: float, x1: float, y0: float, y1: float) -> None:
-        s = self._slices(x0, x1, y0, y1)
-        self.free[s] = False
-        self.occupied[s] = True
-
-    def grid(self) -> OccupancyGrid:
-        # Carved maps draw their walls as occupied, as a map_server map of a drawn plan would.
-        from scipy import ndimage
-
-        walls = ndimage.binary_dilation(self.free, np.ones((5, 5), bool)) & ~self.free
-        return OccupancyGrid(free=self.free.copy(), occupied=self.occupied | walls, resolution=self.res)
-
-
 def _builtin(name: str) -> tuple[OccupancyGrid, dict]:
     """The geometry of each built-in, offset by a 1 m margin of unknown space.
 
@@ -171,16 +154,16 @@ def _builtin(name: str) -> tuple[OccupancyGrid, dict]:
     """
     m = 1.0
     if name == "corridor":
-        c = _Canvas(14 + 2 * m, 1.5 + 2 * m)
+        c = Canvas(14 + 2 * m, 1.5 + 2 * m)
         c.carve(m, m + 14, m, m + 1.5)
         spec = {"human_start": [m + 1.0, m + 0.75, 0.0], "goal": [m + 11.0, m + 0.75]}
     elif name == "l_turn":
-        c = _Canvas(9 + 2 * m, 9 + 2 * m)
+        c = Canvas(9 + 2 * m, 9 + 2 * m)
         c.carve(m, m + 9, m, m + 1.5)
         c.carve(m + 7.5, m + 9, m, m + 9)
         spec = {"human_start": [m + 1.0, m + 0.75, 0.0], "goal": [m + 8.25, m + 6.5]}
     elif name == "doorway":
-        c = _Canvas(10.2 + 2 * m, 5 + 2 * m)
+        c = Canvas(10.2 + 2 * m, 5 + 2 * m)
         c.carve(m, m + 5, m, m + 5)
         c.carve(m + 5.2, m + 10.2, m, m + 5)
         c.carve(m + 5, m + 5.2, m + 1.95, m + 3.05)  # the 1.1 m door
@@ -189,7 +172,7 @@ def _builtin(name: str) -> tuple[OccupancyGrid, dict]:
         # Elevator lobby -> 1.1 m door -> 1.5 m corridor with an L-bend -> 1.3 m door
         # -> 1.0 m corridor -> lab. Doors sit in line with the corridors they join; the one bend
         # is corridor to corridor, as at the paper's turn out of the lobby's corridor.
-        c = _Canvas(14 + 2 * m, 18 + 2 * m)
+        c = Canvas(14 + 2 * m, 18 + 2 * m)
         c.carve(m, m + 4, m, m + 4)  # lobby
         c.carve(m + 4, m + 4.2, m + 1.45, m + 2.55)  # 1.1 m door
         c.carve(m + 4.2, m + 11, m + 1.25, m + 2.75)  # 1.5 m corridor, east
@@ -240,7 +223,7 @@ def _draw_office(rng: np.random.Generator, seed: int) -> Scenario:
     room_d = rng.uniform(3.5, 5.0, size=2)
     length = float(room_w.sum() + wall * (n_rooms + 1))
     height = room_d[0] + room_d[1] + corridor_w + 2 * wall
-    c = _Canvas(length + 2 * m, height + 2 * m)
+    c = Canvas(length + 2 * m, height + 2 * m)
     y_c0 = m + room_d[0] + wall
     c.carve(m, m + length, y_c0, y_c0 + corridor_w)
     rooms: list[tuple[float, float, float, float]] = []

@@ -163,7 +163,7 @@ def test_an_unknown_scenario_name_lists_the_builtins_before_drawing_anything(mon
     monkeypatch.setattr(scenarios, "random_office", lambda seed: drawn.append(seed))
     for name in ("corridr", "random_ofice", "random_office2"):
         with pytest.raises(MapError, match=rf"scenario '{name}': unknown scenario \(built-ins: corridor, l_turn, doorway, "
-                                           r"paper_route, random_office\[:SEED\]; else the path of a scenario YAML\)"):
+                                           r"paper_route, random_office\[:SEED\], the narrow suite \(bend_IN_OUT, .*; else the path of a scenario YAML\)"):
             load_scenario(name)
     assert drawn == []
     assert scenarios.scenario_problem("random_office:12") is None and scenarios.scenario_problem("doorway") is None

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from guide_env.geometry import point_segment_distance
-from guide_env.scenarios import _Canvas
+from guide_env.canvas import Canvas
 from mpc_baseline.reposition import robot_route
 
 
 def corridor_with_door():
     """A 1.8 m corridor (y 5-6.8) with a 0.9 m door north at x 7.6-8.5 into a room."""
-    c = _Canvas(12.0, 10.0)
+    c = Canvas(12.0, 10.0)
     c.carve(1.0, 11.0, 5.0, 6.8)
     c.carve(7.6, 8.5, 6.8, 7.0)
     c.carve(6.0, 10.0, 7.0, 9.5)

@@ -1,0 +1,173 @@
+"""The MPC's envelope in narrow spaces: 90-degree bends and doors off the side of a corridor.
+
+For each width pair (bends: corridor in x corridor out; doors: corridor x door) it runs the MPC
+on population humans and prints, as JSON and as two tables, the success rate, the mean time
+to goal over the successes, the state changes and the stops (safe stops) per episode.
+``--certify`` adds the fewest stops the robot-checked A* finds for the route (its stop edges
+at a prohibitive cost, so it stops only where it must), for the MPC's stops to be compared
+against.
+
+Run: ``.venv/bin/python bench/narrow_envelope.py [--seeds 4] [--workers 2] [--certify]``.
+Episodes are appended to ``OUT/episodes.jsonl`` as they finish; a second run resumes (``--fresh``
+starts over). OUT/summary.json and OUT/summary.md hold the result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+from pathlib import Path
+
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from guide_env.fileio import atomic_write_text  # noqa: E402
+
+BEND_WIDTHS = (0.9, 1.0, 1.2, 1.5)  # m, corridor in (rows) x corridor out (columns)
+DOOR_CORRIDORS = (1.0, 1.2, 1.5)  # m (rows)
+DOOR_WIDTHS = (0.85, 1.0, 1.1, 1.3)  # m (columns)
+CERTIFY_STOP_COST = 1000.0  # m: a stop only where no walk exists
+
+
+def cases() -> list[str]:
+    bends = [f"bend_{a}_{b}" for a in BEND_WIDTHS for b in BEND_WIDTHS]
+    doors = [f"side_door_{d}_{c}" for c in DOOR_CORRIDORS for d in DOOR_WIDTHS]
+    return bends + doors
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=4, help="population-human episodes per case, seeds 0.. (default 4)")
+    ap.add_argument("--workers", type=int, default=2, help="parallel episodes (default 2)")
+    ap.add_argument("--cases", default=None, help="comma-separated subset of the cases (default: all 28)")
+    ap.add_argument("--certify", action="store_true", help="also the fewest stops the A* finds per case")
+    ap.add_argument("--out", type=Path, default=Path("results/narrow_envelope"), help="output folder")
+    ap.add_argument("--fresh", action="store_true", help="discard the episodes already in --out")
+    args = ap.parse_args(argv)
+    all_cases = cases()
+    args.case_list = all_cases if args.cases is None else [c.strip() for c in args.cases.split(",") if c.strip()]
+    unknown = [c for c in args.case_list if c not in all_cases]
+    if unknown:
+        ap.error(f"unknown case(s) {unknown}; the cases are {', '.join(all_cases)}")
+    if args.seeds < 1 or args.workers < 1:
+        ap.error("--seeds and --workers must be >= 1")
+    if args.out.exists() and not args.out.is_dir():
+        ap.error(f"--out {args.out} is a file; name a folder")
+    return args
+
+
+def run_case(job: tuple[str, int]) -> dict:
+    """One MPC episode; its outcome as a JSON-ready dict."""
+    from agents.evaluation import run_episode
+
+    case, seed = job
+    r = run_episode("mpc", seed, {"scenario": case})
+    m, stats = r.metrics, r.controller_stats or {}
+    return {"case": case, "seed": seed, "success": bool(m["success"]), "time_to_goal": float(m["time_to_goal"]),
+            "n_state_changes": float(m["n_state_changes"]), "stops": float(stats.get("safe_stops", 0)),
+            "human_collisions": float(m["human_collisions"]), "rope_contacts": float(m["rope_contacts"]),
+            "F_dot_rms": float(m["F_dot_rms"])}
+
+
+def fewest_stops(case: str) -> int | None:
+    """The fewest stops of a route the robot and rope can follow (A*), None if it finds none."""
+    import dataclasses
+
+    from guide_env.config import load_env_config
+    from guide_env.narrow import narrow_scenario
+    from guide_env.planning import PlanningError, plan_reference_path
+    from mpc_baseline.route import path_planner_params
+
+    sc = narrow_scenario(case)
+    params = dataclasses.replace(path_planner_params(load_env_config()), stop_cost=CERTIFY_STOP_COST)
+    try:
+        return len(plan_reference_path(sc.grid, sc.human_start, sc.goal, params).stops)
+    except PlanningError:
+        return None
+
+
+def load_done(path: Path) -> dict[tuple[str, int], dict]:
+    done = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                d = json.loads(line)
+                done[(d["case"], int(d["seed"]))] = d
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+                continue  # a torn last line: that episode runs again
+    return done
+
+
+def summarise(rows: list[dict], case_list: list[str], certified: dict[str, int | None]) -> dict[str, dict]:
+    out = {}
+    for case in case_list:
+        mine = [r for r in rows if r["case"] == case]
+        wins = [r for r in mine if r["success"]]
+        mean = (lambda key, rs: sum(r[key] for r in rs) / len(rs) if rs else math.nan)
+        out[case] = {"n": len(mine), "success": mean("success", mine), "time_to_goal": mean("time_to_goal", wins),
+                     "n_state_changes": mean("n_state_changes", mine), "stops": mean("stops", mine),
+                     "human_collisions": sum(r["human_collisions"] > 0 for r in mine),
+                     "rope_contacts": sum(r["rope_contacts"] > 0 for r in mine)}
+        if case in certified:
+            out[case]["fewest_stops"] = certified[case]
+    return out
+
+
+def _cell(s: dict | None) -> str:
+    if s is None or not s["n"]:
+        return "-"
+    t = "-" if math.isnan(s["time_to_goal"]) else f"{s['time_to_goal']:.0f} s"
+    stops = f", {s['stops']:.1f} stops" + (f" (A*: {s['fewest_stops'] if s['fewest_stops'] is not None else 'none'})"
+                                           if "fewest_stops" in s else "")
+    return f"{s['success']:.2f} / {t}{stops}"
+
+
+def tables(summary: dict[str, dict], seeds: int) -> str:
+    lines = [f"MPC success rate / mean time to goal (successes), stops per episode; {seeds} population seeds from 0.", "",
+             "| 90-degree bend, in -> out | " + " | ".join(f"{w}" for w in BEND_WIDTHS) + " |",
+             "| --- |" + " --- |" * len(BEND_WIDTHS)]
+    for a in BEND_WIDTHS:
+        lines.append(f"| from {a} | " + " | ".join(_cell(summary.get(f"bend_{a}_{b}")) for b in BEND_WIDTHS) + " |")
+    lines += ["", "| side door: corridor \\ door | " + " | ".join(f"{d} m door" for d in DOOR_WIDTHS) + " |",
+              "| --- |" + " --- |" * len(DOOR_WIDTHS)]
+    for c in DOOR_CORRIDORS:
+        lines.append(f"| {c} m corridor | " + " | ".join(_cell(summary.get(f"side_door_{d}_{c}")) for d in DOOR_WIDTHS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    log = args.out / "episodes.jsonl"
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.fresh and log.exists():
+        log.unlink()
+    done = load_done(log)
+    # seed-major: an interrupted run has every case at its first seeds
+    jobs = [(c, s) for s in range(args.seeds) for c in args.case_list if (c, s) not in done]
+    rows = [d for (c, s), d in done.items() if c in args.case_list and s < args.seeds]
+    try:
+        with mp.get_context("spawn").Pool(args.workers) as pool, open(log, "a") as f:
+            for row in tqdm(pool.imap_unordered(run_case, jobs), total=len(jobs), desc="episodes", unit="ep"):
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+                rows.append(row)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: finished episodes are saved in {log}; run again to resume", file=sys.stderr)
+        return 130
+    certified = {c: fewest_stops(c) for c in args.case_list} if args.certify else {}
+    summary = summarise(rows, args.case_list, certified)
+    atomic_write_text(args.out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    atomic_write_text(args.out / "summary.md", tables(summary, args.seeds))
+    print(json.dumps(summary))
+    print(tables(summary, args.seeds))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
