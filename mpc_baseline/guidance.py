@@ -15,7 +15,7 @@ import numpy as np
 
 from guide_env.geometry import fixed_point, wrap_angle
 from guide_env.maps import OccupancyGrid
-from guide_env.planning import ReferencePath
+from guide_env.reference_path import ReferencePath
 
 from .human_planner import HumanMotionPlanner, HumanPlan, next_state
 from .loop_params import GuidanceParams, RouteParams

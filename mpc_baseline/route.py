@@ -14,7 +14,8 @@ from scipy.spatial import cKDTree
 
 from guide_env.geometry import fixed_point
 from guide_env.maps import OccupancyGrid
-from guide_env.planning import PlannerParams, PlanningError, ReferencePath, plan_reference_path
+from guide_env.planning import PlannerParams, PlanningError, plan_reference_path
+from guide_env.reference_path import ReferencePath
 
 from .loop_params import RouteParams
 from .params import RobotGeometry

@@ -13,7 +13,7 @@ import numpy as np
 
 from guide_env.geometry import wrap_angle
 from guide_env.maps import OccupancyGrid
-from guide_env.planning import ReferencePath
+from guide_env.reference_path import ReferencePath
 
 from .loop_params import RouteParams, SafeStopParams
 from .params import HumanPlannerParams, RobotGeometry, default_mpc_config

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from guide_env.maps import OccupancyGrid, load_map
-from guide_env.planning import PlannerParams, PlanningError, ReferencePath, plan_reference_path, replan
+from guide_env.planning import PlannerParams, PlanningError, plan_reference_path, replan
+from guide_env.reference_path import ReferencePath
 
 PARAMS = PlannerParams()
 

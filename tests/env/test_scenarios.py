@@ -13,7 +13,8 @@ import guide_env.scenarios as scenarios
 from guide_env.config import load_env_config
 from guide_env.loader import ConfigError
 from guide_env.maps import MapError
-from guide_env.planning import PlannerParams, ReferencePath, plan_reference_path
+from guide_env.planning import PlannerParams, plan_reference_path
+from guide_env.reference_path import ReferencePath
 from guide_env.scenarios import BUILTINS, SCENARIO_DIR, Scenario, _builtin, check_scenario, load_scenario, random_office
 
 # Seeds whose office is drawn and planned in well under a second (seeds 0, 2 and 5 take 8-35 s).

@@ -11,7 +11,7 @@ import numpy as np
 from guide_env.controller import ScenarioInfo
 from guide_env.geometry import point_segment_distance
 from guide_env.maps import OccupancyGrid
-from guide_env.planning import ReferencePath
+from guide_env.reference_path import ReferencePath
 from mpc_baseline.arrival import Arrival
 from mpc_baseline.controller import DEFAULT_CONFIG
 from mpc_baseline.human_planner import HumanPlan, next_state, walking_speed
