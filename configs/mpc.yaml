@@ -1,7 +1,8 @@
 # Two-stage MPC of the paper: the one home of its values (mpc_baseline/params.py and loop_params.py
 # declare the types only). SI units, angles in radians. A config file of your own is merged onto
-# this one, every key optional there; unknown keys are errors. The loader sets the rest: the
-# footprint and human.F_max from env.yaml, human.robot_limits from the robot section.
+# this one, every key optional there; unknown keys are errors. The loader sets the rest from
+# env.yaml: the footprint, the robot's velocity and acceleration limits, the rope's stiffness
+# (human.K) and human.F_max; human.robot_limits from those limits and D_walking.
 geometry:                 # shared by both stages; the robot's d_cf and body circles are env.yaml's
   footprint_margin: 0.035 # m added to env.yaml's body_circle_radius: covers the Laikago chassis (0.58 x 0.39 m) from +-0.18 m
   r_h: 0.3                # human circle radius
@@ -19,7 +20,6 @@ human:                    # stage 1: human motion planner
   l_max: 1.6
   phi_F: 0.5235987755982988      # 30 deg per step
   phi_theta: 1.0471975511965976  # 60 deg
-  K: 200.0                # rope stiffness, N/m
   Q_t: [20.0, 20.0]
   Q_h: [10.0, 10.0]
   Q_F: [0.05, 0.05]
@@ -42,12 +42,7 @@ robot:                    # stage 2: robot tracking MPC
   T: 0.05
   Q_d: [20.0, 20.0, 2.0]
   R_d: [0.5, 0.5, 0.1]
-  D_walking: [0.85, 0.85, 0.9]
-  vx_min: -0.5            # these four velocity limits bound stage 1's planned robot steps too
-  vx_max: 0.8
-  vy_max: 0.3
-  omega_max: 1.0
-  accel_max: [1.0, 1.0, 2.0]  # per s; MPCController takes the env's robot.accel_max (the command filter)
+  D_walking: [0.85, 0.85, 0.9]  # stage 1 plans robot steps within env.yaml's robot limits times these
   n_obstacles: 16
   obstacle_spacing: 0.0
   softmin_sharpness: 100.0

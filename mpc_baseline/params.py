@@ -228,13 +228,19 @@ DEFAULT_CONFIG = CONFIG_DIR / "mpc.yaml"
 INTEGERS = {int: Range(ge=1)}
 
 
+ROBOT_LIMITS = frozenset({"vx_min", "vx_max", "vy_max", "omega_max", "accel_max"})  # env.yaml's robot section's
+
+
 def load_mpc_config(path: str | Path | None = None) -> MPCConfig:
     """``configs/mpc.yaml`` (SI units, angles in radians), the file ``path`` merged onto it.
 
     Set here, from elsewhere: the footprint (d_cf, circle_offset, r_d: ``RobotGeometry.for_robot``
-    on configs/env.yaml's robot), human.F_max (its human section's comfort limit, unless the file
-    gives one), human.robot_limits (``stage_1_robot_limits`` of the robot section) and both
-    stages' geometry (the shared section).
+    on configs/env.yaml's robot), the robot's velocity and acceleration limits (env.yaml's
+    robot: vx_min, vx_max, vy_max, yaw_rate_max, accel_max), the rope's stiffness human.K
+    (env.yaml's rope.K), human.F_max (its human section's comfort limit, unless the file gives
+    one), human.robot_limits (``stage_1_robot_limits`` of the robot section) and both stages'
+    geometry (the shared section). The controller's reset takes them again from the env it
+    runs in.
     """
     data = read_yaml(DEFAULT_CONFIG)
     if path:
@@ -245,9 +251,13 @@ def load_mpc_config(path: str | Path | None = None) -> MPCConfig:
     body = {"d_cf": env.robot.d_cf, "circle_offset": env.robot.body_circle_offset, "r_d": env.robot.body_circle_radius}
     geometry = build(RobotGeometry, _with(data.get("geometry"), body), "mpc.geometry.").for_robot(env.robot)
     shared = dataclasses.asdict(geometry)
-    robot = build(RobotMPCParams, _with(data.get("robot"), {"geometry": shared}), "mpc.robot.", INTEGERS)
-    derived = {"geometry": shared, "robot": {"geometry": shared},
-               "human": {"F_max": env.human.F_max, "robot_limits": stage_1_robot_limits(robot), "geometry": shared}}
+    r = env.robot
+    limits = {"vx_min": r.vx_min, "vx_max": r.vx_max, "vy_max": r.vy_max, "omega_max": r.yaw_rate_max,
+              "accel_max": list(r.accel_max)}
+    robot = build(RobotMPCParams, _with(data.get("robot"), {"geometry": shared, **limits}), "mpc.robot.", INTEGERS)
+    derived = {"geometry": shared, "robot": {"geometry": shared, **limits},
+               "human": {"F_max": env.human.F_max, "K": env.rope.K, "robot_limits": stage_1_robot_limits(robot),
+                         "geometry": shared}}
     return build(MPCConfig, merge(derived, data), "mpc.", INTEGERS)
 
 
@@ -271,5 +281,11 @@ def _reject_derived_keys(data: dict[str, Any]) -> None:
     if footprint:
         raise ValueError(f"mpc.geometry.{footprint[0]}: the robot's footprint is configs/env.yaml's robot section "
                          "(d_cf, body_circle_offset, body_circle_radius); set footprint_margin here")
+    limits = sorted(ROBOT_LIMITS & set(data.get("robot") or {}))
+    if limits:
+        raise ValueError(f"mpc.robot.{limits[0]}: the robot's limits are configs/env.yaml's robot section "
+                         "(vx_min, vx_max, vy_max, yaw_rate_max, accel_max)")
+    if isinstance(data.get("human"), dict) and "K" in data["human"]:
+        raise ValueError("mpc.human.K: the rope's stiffness is configs/env.yaml's rope.K")
     if isinstance(data.get("human"), dict) and "robot_limits" in data["human"]:
         raise ValueError("mpc.human.robot_limits: set the robot section's vx_min, vx_max, vy_max, omega_max instead")

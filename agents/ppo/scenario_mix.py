@@ -38,8 +38,8 @@ class ScenarioMixEnv(gym.Env):
     learns in the loop it is deployed in.
     """
 
-    def __init__(self, scenarios: list[str], seed_range: tuple[int, int], env_kwargs: dict[str, Any] | None = None,
-                 office_pool: int = 8, shield: bool = False) -> None:
+    def __init__(self, scenarios: list[str], seed_range: tuple[int, int], env_kwargs: dict[str, Any] | None,
+                 *, office_pool: int, shield: bool) -> None:
         if not scenarios:
             raise ValueError("scenarios is empty; name at least one training scenario")
         if office_pool < 1:
@@ -117,7 +117,7 @@ def _env_thunk(scenarios: list[str], seed_range: tuple[int, int], env_kwargs: di
             # Ctrl-C is the trainer's to handle (it saves); a worker dying first would break the
             # pipes. A single env runs in the trainer itself, where the signal must stay the trainer's.
             signal.signal(signal.SIGINT, signal.SIG_IGN)
-        return Monitor(ScenarioMixEnv(scenarios, seed_range, env_kwargs, office_pool, shield))
+        return Monitor(ScenarioMixEnv(scenarios, seed_range, env_kwargs, office_pool=office_pool, shield=shield))
 
     return make
 

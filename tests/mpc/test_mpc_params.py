@@ -107,8 +107,23 @@ def test_the_mpc_circles_are_the_envs_grown_by_the_margin():
 
 def test_stage_1_plans_within_stage_2s_velocity_limits(tmp_path):
     path = tmp_path / "mpc.yaml"
-    path.write_text("robot: {vx_max: 0.6, omega_max: 0.8, D_walking: [0.5, 1.0, 1.0]}")
-    assert load_mpc_config(path).human.robot_limits == (-0.25, 0.3, 0.3, 0.8)
+    path.write_text("robot: {D_walking: [0.5, 1.0, 0.8]}")
+    r = load_env_config().robot
+    assert load_mpc_config(path).human.robot_limits == (0.5 * r.vx_min, 0.5 * r.vx_max, r.vy_max, 0.8 * r.yaw_rate_max)
+
+
+def test_the_robots_limits_and_rope_are_the_envs_alone(tmp_path):
+    env, cfg = load_env_config(), default_mpc_config()
+    assert (cfg.robot.vx_min, cfg.robot.vx_max, cfg.robot.vy_max, cfg.robot.omega_max) == (
+        env.robot.vx_min, env.robot.vx_max, env.robot.vy_max, env.robot.yaw_rate_max)
+    assert list(cfg.robot.accel_max) == list(env.robot.accel_max) and cfg.human.K == env.rope.K
+    path = tmp_path / "mpc.yaml"
+    for text, match in (("robot: {vx_max: 0.6}", "mpc.robot.vx_max: the robot's limits are configs/env.yaml's"),
+                        ("robot: {accel_max: [1, 1, 1]}", "mpc.robot.accel_max: the robot's limits"),
+                        ("human: {K: 100.0}", "mpc.human.K: the rope's stiffness is configs/env.yaml's rope.K")):
+        path.write_text(text)
+        with pytest.raises(ValueError, match=match):
+            load_mpc_config(path)
 
 
 def _leaves(mapping: dict, prefix: str = "") -> set[str]:
@@ -130,8 +145,9 @@ def test_yaml_states_every_setting():
     """configs/mpc.yaml names every field of MPCConfig, the controller's parts included, except
     those the loader sets from elsewhere; and the loaded values are the file's."""
     data = yaml.safe_load(CONFIG.read_text())
-    # the env's human.F_max; the robot section's limits; the env's robot footprint
-    derived = {"human.F_max", "human.robot_limits", "geometry.d_cf", "geometry.circle_offset", "geometry.r_d"}
+    # the env's human.F_max and rope K; stage 1's limits; the env's robot footprint and limits
+    derived = {"human.F_max", "human.K", "human.robot_limits", "geometry.d_cf", "geometry.circle_offset", "geometry.r_d",
+               *(f"robot.{k}" for k in ("vx_min", "vx_max", "vy_max", "omega_max", "accel_max"))}
     shared = ("human.geometry.", "robot.geometry.")  # the top-level geometry section
     cfg = default_mpc_config()
     assert _leaves(data) == {f for f in _fields(cfg) if f not in derived and not f.startswith(shared)}
