@@ -2,7 +2,7 @@
 
 For each width pair (bends: corridor in x corridor out; doors: corridor x door) it runs the MPC
 on population humans and prints, as JSON and as two tables, the success rate, the mean time
-to goal over the successes, the state changes and the stops (safe stops) per episode.
+to goal over the successes, the state changes and the stops (planned and safe) per episode.
 ``--certify`` adds the fewest stops the robot-checked A* finds for the route (its stop edges
 at a prohibitive cost, so it stops only where it must), for the MPC's stops to be compared
 against.
@@ -69,7 +69,7 @@ def run_case(job: tuple[str, int]) -> dict:
     r = run_episode("mpc", seed, {"scenario": case})
     m, stats = r.metrics, r.controller_stats or {}
     return {"case": case, "seed": seed, "success": bool(m["success"]), "time_to_goal": float(m["time_to_goal"]),
-            "n_state_changes": float(m["n_state_changes"]), "stops": float(stats.get("safe_stops", 0)),
+            "n_state_changes": float(m["n_state_changes"]), "stops": float(stats.get("safe_stops", 0) + stats.get("planned_stops", 0)),
             "human_collisions": float(m["human_collisions"]), "rope_contacts": float(m["rope_contacts"]),
             "F_dot_rms": float(m["F_dot_rms"])}
 

@@ -152,8 +152,9 @@ def plan_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray
         raise PlanningError(f"goal ({goal[0]:.2f}, {goal[1]:.2f}) is unreachable from start "
                             f"({start[0]:.2f}, {start[1]:.2f}): no corridor with {need:.2f} m of "
                             "clearance connects them")
-    nodes, stops = _astar(lat, start, goal, dist if params.heuristic == "geodesic" else None)
-    return _finish(lat, nodes, goal, stops)
+    nodes, stops, poses = _astar(lat, start, goal, dist if params.heuristic == "geodesic" else None)
+    path = _finish(lat, nodes, goal, stops)
+    return ReferencePath(path.points, stops=path.stops, stop_poses=tuple(poses))
 
 
 def episode_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray,
@@ -174,9 +175,10 @@ replan = plan_reference_path
 
 
 def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray,
-           dist: np.ndarray | None) -> tuple[np.ndarray, list[int]]:
-    """Lattice A*: the node poses (n, 3) from start to the node that reached the goal, and the
-    indices of the nodes where the person stands (a stop edge leaves them)."""
+           dist: np.ndarray | None) -> tuple[np.ndarray, list[int], list[tuple[float, float, float]]]:
+    """Lattice A*: the node poses (n, 3) from start to the node that reached the goal, the
+    indices of the nodes where the person stands (a stop edge leaves them), and at each the
+    robot pose (x, y, yaw) its next step takes, the one the robot repositions to."""
     p, grid = lat.p, lat.grid
     inc, L, tol, res = p.heading_increment, p.step_length, p.tolerance, lat.res
     theta0 = float(start[2])
@@ -240,7 +242,13 @@ def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray,
                 i = parents[i]
             ids.reverse()
             out = np.array([(xs[j], ys[j], theta0 + ks[j] * inc) for j in ids])
-            return out, [n for n in range(len(ids) - 1) if stopped[ids[n + 1]]]
+            stops = [n for n in range(len(ids) - 1) if stopped[ids[n + 1]]]
+            poses = []
+            for n in stops:
+                j = ids[n + 1]
+                cx, cy = frame.robot_off[ks[j], cfgs[j]] * res
+                poses.append((xs[j] + float(cx), ys[j] + float(cy), float(frame.robot_yaw[ks[j], cfgs[j]])))
+            return out, stops, poses
         expansions += 1
         if expansions > p.max_expansions:
             break

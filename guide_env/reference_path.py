@@ -13,10 +13,12 @@ from guide_env.geometry import segment_projections
 @dataclass(frozen=True, eq=False)
 class ReferencePath:
     """A human reference path: ``points`` (n, 3) = (x, y, heading), ``arc_length`` (n,) from 0;
-    ``stops`` the arc lengths (m, ascending) where the person stands while the robot repositions."""
+    ``stops`` the arc lengths (m, ascending) where the person stands while the robot repositions,
+    ``stop_poses`` the robot pose (x, y, yaw) to reposition to at each."""
 
     points: np.ndarray
     stops: tuple[float, ...] = ()
+    stop_poses: tuple[tuple[float, float, float], ...] = ()
     arc_length: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -26,11 +28,21 @@ class ReferencePath:
         seg = np.hypot(*np.diff(pts[:, :2], axis=0).T)
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "arc_length", np.concatenate([[0.0], np.cumsum(seg)]))
-        object.__setattr__(self, "stops", tuple(sorted(float(s) for s in self.stops)))
+        if self.stop_poses and len(self.stop_poses) != len(self.stops):
+            raise ValueError(f"stop_poses: one per stop, got {len(self.stop_poses)} for {len(self.stops)}")
+        if list(self.stops) != sorted(self.stops):
+            raise ValueError(f"stops must be ascending, got {self.stops}")
 
     def next_stop(self, s: float) -> float | None:
         """The first stop at or beyond arc length s, None if none is left."""
         return next((stop for stop in self.stops if stop >= s), None)
+
+    def stop_pose(self, stop: float) -> np.ndarray | None:
+        """The robot pose (x, y, yaw) planned for the stop at arc length ``stop``, None if none."""
+        for s, pose in zip(self.stops, self.stop_poses):
+            if s == stop:
+                return np.array(pose, dtype=float)
+        return None
 
     @property
     def length(self) -> float:

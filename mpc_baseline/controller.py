@@ -20,6 +20,13 @@ too often or when the `Shield` sees the person heading into a wall, the `SafeSto
 commanded force eases down below F_th (the person stands) and the robot repositions until a
 plan succeeds again; near the goal it may pull the person there straight (`Arrival`). Any other
 exception is a bug and propagates.
+
+Where no route lets the robot and rope follow the env's path (a door opening sideways off a
+narrow corridor), the route is the A*'s with planned stops (`Route.plan_stops`). Nearing one,
+the planned stop begins: the force eases down as in the safe stop, the person stands, the
+robot repositions for a straight pull along the way on (the same `SafeStop`), and no stage-1
+plan is solved until it has (its force cost is undefined at zero force); the plan that ends it
+starts from standing.
 """
 
 from __future__ import annotations
@@ -55,9 +62,12 @@ class Mode(enum.Enum):
     GUIDING = "guiding"  # stage 1 plans, stage 2 tracks (before the first plan: stops at once)
     SAFE_STOP = "safe_stop"  # the force eased down, the robot repositions; a plan ends it
     ARRIVING = "arriving"  # a safe stop by the goal, the person pulled straight there
+    # at a stop of the route: the force eased down, the robot repositions; no stage 1 until it
+    # has, then a plan ends it
+    PLANNED_STOP = "planned_stop"
 
 
-STOPPED = (Mode.SAFE_STOP, Mode.ARRIVING)
+STOPPED = (Mode.SAFE_STOP, Mode.ARRIVING, Mode.PLANNED_STOP)
 
 
 @dataclass(frozen=True)
@@ -107,12 +117,13 @@ class MPCController:
         self.timing: dict[str, list[float]] = {"planner": [], "robot": []}
         self.stats = {
             "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
-            "plans_rejected": 0, "planned_restarts": 0, "safe_stops": 0, "safe_stop_steps": 0,
+            "plans_rejected": 0, "planned_restarts": 0, "safe_stops": 0, "planned_stops": 0, "safe_stop_steps": 0,
             "path_replans": 0, "path_replan_failures": 0, "shield_stops": 0, "routed_stops": 0, "arrival_steps": 0,
             "identification_end_t": 0.0, "identified_alpha": float("nan"), "identified_beta": float("nan"),
             "identification_failed": False, "identification_lag": float("nan"),
         }
         self.route = Route(grid, info.reference_path, goal, c.route, path_planner_params(cfg), g.d_cf, self.stats)
+        self.route.plan_stops()
         points = MapPoints(grid, g, c.route)
         self.sight = SightPose(grid, info.reference_path, g, self.hp, c.safe_stop, c.route)
         stage2 = RobotStage(robot, points, self.timing["robot"])
@@ -144,12 +155,18 @@ class MPCController:
             q = int(round(r.walking))
             self.route.keep_near(t, r.human, r.pose)
             self.sight.path = self.route.path
-            if g.plan is None or (self.step - 1) % g.params.plan_every == 0:
+            if self.mode in (Mode.GUIDING, Mode.SAFE_STOP) and self.route.stop_ahead():
+                # GUIDING -> PLANNED_STOP; a safe stop this near a planned one becomes it
+                self._stop(t, Mode.PLANNED_STOP)
+            waiting = self.mode is Mode.PLANNED_STOP and not stop.repositioned(t, r.pose)
+            if not waiting and (g.plan is None or (self.step - 1) % g.params.plan_every == 0):
                 candidate = g.replan(t, r.pose, r.human, r.force, q, self.F_cmd, self.alpha, self.beta)
                 if candidate is None:
                     if g.failed_out:
                         self._stop(t)  # GUIDING -> SAFE_STOP
                 elif self.mode not in STOPPED or stop.repositioned(t, r.pose):
+                    if self.mode is Mode.PLANNED_STOP:
+                        self.route.stop_made()
                     g.adopt(candidate)  # -> GUIDING (in a stop, once the robot is repositioned)
                     self.mode = Mode.GUIDING
             if self.mode is Mode.GUIDING and q and self.shield.trips(r.human, r.pose, r.velocity):
@@ -171,7 +188,7 @@ class MPCController:
                 self.stats["arrival_steps"] += 1
                 self.F_cmd = self.arrival.params.force
             else:
-                self.mode = Mode.SAFE_STOP
+                self.mode = Mode.PLANNED_STOP if self.mode is Mode.PLANNED_STOP else Mode.SAFE_STOP
                 self.F_cmd = stop.ease(self.F_cmd, self.dt)
             command = np.array([*u, self.F_cmd])
         self._log_planned(t, r.pose, r.human, float(command[3]))
@@ -182,11 +199,15 @@ class MPCController:
         self.v_cmd = self.v_cmd + np.clip(target - self.v_cmd, -step, step)
         return action
 
-    def _stop(self, t: float) -> None:
-        if self.mode not in STOPPED:
-            self.stats["safe_stops"] += 1
+    def _stop(self, t: float, mode: Mode = Mode.SAFE_STOP) -> None:
+        planned = mode is Mode.PLANNED_STOP and self.mode is not Mode.PLANNED_STOP
+        if planned:  # towards the robot pose the route's A* planned for this stop
+            self.safe_stop.begin(t, self.route.stop_pose())
+        elif self.mode not in STOPPED:
             self.safe_stop.begin(t)
-            self.mode = Mode.SAFE_STOP
+        if self.mode not in STOPPED or planned:
+            self.stats["planned_stops" if mode is Mode.PLANNED_STOP else "safe_stops"] += 1
+            self.mode = mode
         self.guidance.drop_tracking()
 
     def _identified(self, t: float) -> None:

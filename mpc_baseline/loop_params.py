@@ -35,9 +35,14 @@ class RouteParams:
     plan_obstacle_radius: float  # m: map points this near the person or robot go to stage 1 ...
     robot_obstacle_radius: float  # ... this near the robot to stage 2
     human_clearance: float  # m beyond r_h + r_d stage 2 keeps from the estimated person
+    # where the robot and rope cannot follow the env's path, the route is planned with stops
+    # (the A*'s stop edge at this cost, m: two state changes) ...
+    stop_cost: float
+    stop_lead: float  # ... and the force eases down once the person is this close to one (m)
 
     def __post_init__(self) -> None:
-        _check("route", self, positive=("replan_deviation", "plan_obstacle_radius", "robot_obstacle_radius"))
+        _check("route", self, positive=("replan_deviation", "plan_obstacle_radius", "robot_obstacle_radius",
+                                        "stop_cost", "stop_lead"))
 
 
 @dataclass(frozen=True)

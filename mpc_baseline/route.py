@@ -7,6 +7,7 @@ the map's boundary points each stage plans against.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -39,6 +40,38 @@ class Route:
         self.planner, self.d_cf, self.stats = planner, d_cf, stats
         self.s_h = s_h
         self.last_replan_t = -np.inf
+        self.stops_from = 0.0  # arc length beyond the stops already made
+
+    def plan_stops(self) -> None:
+        """Where no route lets the robot and rope follow the env's path (its start to the goal),
+        take the one the A* plans with stops (``stop_cost``); else, or if that fails too, keep it."""
+        start = self.path.points[0]
+        try:
+            plan_reference_path(self.grid, start, self.goal, self.planner)
+            return
+        except PlanningError:
+            pass
+        try:
+            self.path = plan_reference_path(self.grid, start, self.goal,
+                                            dataclasses.replace(self.planner, stop_cost=self.params.stop_cost))
+        except PlanningError:
+            self.stats["path_replan_failures"] += 1
+
+    def stop_ahead(self) -> bool:
+        """The person is within stop_lead of the path's next planned stop."""
+        stop = self.path.next_stop(self.stops_from)
+        return stop is not None and bool(self.s_h >= stop - self.params.stop_lead)
+
+    def stop_pose(self) -> np.ndarray | None:
+        """The robot pose planned for the next stop (x, y, yaw), None if none."""
+        stop = self.path.next_stop(self.stops_from)
+        return None if stop is None else self.path.stop_pose(stop)
+
+    def stop_made(self) -> None:
+        """The planned stop at hand is over: the next one is the one after it."""
+        stop = self.path.next_stop(self.stops_from)
+        if stop is not None:
+            self.stops_from = stop + 1e-6
 
     def follow(self, human: np.ndarray) -> float:
         """The person's arc length now (searched near the last one)."""
@@ -62,6 +95,7 @@ class Route:
             self.stats["path_replan_failures"] += 1
             return
         self.s_h = 0.0
+        self.stops_from = 0.0
         self.stats["path_replans"] += 1
 
     def on_route(self, xd: np.ndarray) -> np.ndarray:

@@ -38,10 +38,12 @@ class SafeStop:
         self.begin(0.0)
         self.human = np.zeros(2)  # where the person was when the target was chosen
 
-    def begin(self, t: float) -> None:
-        """A new stop at time t: its target is chosen at the first `reposition`."""
+    def begin(self, t: float, target: np.ndarray | None = None) -> None:
+        """A new stop at time t towards ``target`` (a planned stop's pose, kept however the person
+        moves), else towards the target chosen at the first `reposition`."""
         self.t0 = t
-        self.target: np.ndarray | None = None  # the reposition pose (x, y, yaw) ...
+        self.planned = target
+        self.target: np.ndarray | None = target  # the reposition pose (x, y, yaw) ...
         self.way: np.ndarray | None = None  # ... and the route there round the person
 
     def ease(self, force: float, dt: float) -> float:
@@ -52,7 +54,8 @@ class SafeStop:
 
     def reposition(self, t: float, pose: np.ndarray, human: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
         """Body velocity (3,) towards the reposition pose, zero where stage 2 fails."""
-        if self.target is not None and np.linalg.norm(human - self.human) > self.params.retarget_distance:
+        moved = np.linalg.norm(human - self.human) > self.params.retarget_distance
+        if self.planned is None and self.target is not None and moved:
             self.target, self.way, self.t0 = None, None, t
         if self.target is None:
             self.human = human.copy()
