@@ -26,7 +26,10 @@ GuideDog-v0:
   env_kwargs: {traction: fcd}
 
 training:
-  scenarios: [corridor, l_turn, doorway, random_office]  # paper_route is never trained on
+  # paper_route and paper_route_v2 are never trained on; the narrow suite teaches the stops
+  scenarios: [corridor, l_turn, doorway, random_office, bend_1.0_1.2, bend_1.2_1.0, bend_1.1_1.1, bend_1.2_1.2,
+              bend_1.5_1.0, side_door_0.9_1.0, side_door_1.0_1.0, side_door_1.1_1.0, side_door_0.9_1.2,
+              side_door_1.0_1.2, side_door_1.1_1.2, u_turn, pillar_0.9]
   train_seeds: [0, 100000]        # episode seeds of training, demos and DAgger
   office_pool: 8                  # random_office maps per training env
   shield: true                    # PPO's actions pass the learned controllers' braking shield

@@ -204,3 +204,12 @@ def test_scenario_mix_space_matches_the_flat_env():
     flat = gym.make("GuideDog-v0", obs_mode="flat", episode={"history": 2})
     assert env.observation_space == flat.observation_space and env.action_space == flat.action_space
     flat.close()
+
+
+def test_training_draws_the_narrow_suite_and_never_the_paper_routes():
+    from agents.ppo.config import load_train_config
+    from guide_env.narrow import NARROW_SUITE
+
+    scenarios = load_train_config().training.scenarios
+    assert set(NARROW_SUITE) - {"paper_route_v2"} <= set(scenarios)
+    assert not {"paper_route", "paper_route_v2"} & set(scenarios)
