@@ -118,25 +118,30 @@ def summarise(rows: list[dict], case_list: list[str], certified: dict[str, int |
     return out
 
 
-def _cell(s: dict | None) -> str:
+def _cell(s: dict | None, seeds: int) -> str:
     if s is None or not s["n"]:
         return "-"
     t = "-" if math.isnan(s["time_to_goal"]) else f"{s['time_to_goal']:.0f} s"
     stops = f", {s['stops']:.1f} stops" + (f" (A*: {s['fewest_stops'] if s['fewest_stops'] is not None else 'none'})"
                                            if "fewest_stops" in s else "")
-    return f"{s['success']:.2f} / {t}{stops}"
+    hurt = "".join(f", {s[key]} with {what}" for key, what in (("human_collisions", "a collision"),
+                                                                ("rope_contacts", "a rope contact")) if s[key])
+    short = f" (n = {s['n']})" if s["n"] != seeds else ""  # an interrupted run
+    return f"{s['success']:.2f} / {t}{stops}{hurt}{short}"
 
 
 def tables(summary: dict[str, dict], seeds: int) -> str:
-    lines = [f"MPC success rate / mean time to goal (successes), stops per episode; {seeds} population seeds from 0.", "",
+    lines = [f"MPC success rate / mean time to goal (successes), stops per episode (A*: the fewest a route the robot "
+             f"and rope can follow needs; none: it finds none), episodes with a human collision or rope contact; "
+             f"{seeds} population seeds from 0 (n = {seeds} per cell unless it says otherwise).", "",
              "| 90-degree bend, in -> out | " + " | ".join(f"{w}" for w in BEND_WIDTHS) + " |",
              "| --- |" + " --- |" * len(BEND_WIDTHS)]
     for a in BEND_WIDTHS:
-        lines.append(f"| from {a} | " + " | ".join(_cell(summary.get(f"bend_{a}_{b}")) for b in BEND_WIDTHS) + " |")
+        lines.append(f"| from {a} | " + " | ".join(_cell(summary.get(f"bend_{a}_{b}"), seeds) for b in BEND_WIDTHS) + " |")
     lines += ["", "| side door: corridor \\ door | " + " | ".join(f"{d} m door" for d in DOOR_WIDTHS) + " |",
               "| --- |" + " --- |" * len(DOOR_WIDTHS)]
     for c in DOOR_CORRIDORS:
-        lines.append(f"| {c} m corridor | " + " | ".join(_cell(summary.get(f"side_door_{d}_{c}")) for d in DOOR_WIDTHS) + " |")
+        lines.append(f"| {c} m corridor | " + " | ".join(_cell(summary.get(f"side_door_{d}_{c}"), seeds) for d in DOOR_WIDTHS) + " |")
     return "\n".join(lines) + "\n"
 
 
