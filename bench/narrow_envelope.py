@@ -80,11 +80,10 @@ def fewest_stops(case: str) -> int | None:
 
     from guide_env.config import load_env_config
     from guide_env.narrow import narrow_scenario
-    from guide_env.planning import PlanningError, plan_reference_path
-    from mpc_baseline.route import path_planner_params
+    from guide_env.planning import PlanningError, env_planner_params, plan_reference_path
 
     sc = narrow_scenario(case)
-    params = dataclasses.replace(path_planner_params(load_env_config()), stop_cost=CERTIFY_STOP_COST)
+    params = dataclasses.replace(env_planner_params(load_env_config()), stop_cost=CERTIFY_STOP_COST)
     try:
         return len(plan_reference_path(sc.grid, sc.human_start, sc.goal, params).stops)
     except PlanningError:

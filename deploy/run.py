@@ -44,7 +44,7 @@ from guide_env.controller import ActionScale, ControllerStepper, ScenarioInfo
 from guide_env.geometry import base_from_fixed_point, body_circles
 from guide_env.maps import MapError
 from guide_env.observation import ObservationBuilder
-from guide_env.planning import PlannerParams, episode_reference_path
+from guide_env.planning import env_planner_params, episode_reference_path
 from guide_env.scenarios import load_scenario
 
 LOG_VERSION = 1
@@ -184,13 +184,8 @@ def scenario_start(sim: SimConfig) -> tuple[ScenarioInfo, tuple[float, float, fl
     them up on ``sim.seed`` (map, reference path, start), without a PyBullet world."""
     cfg = load_env_config(sim.env_config, **{**sim.overrides, "scenario": sim.scenario})
     scenario = load_scenario(sim.scenario, seed=sim.seed)
-    p, r = cfg.planner, cfg.robot
-    params = PlannerParams(
-        step_length=p.step_length, heading_increment=math.radians(p.heading_increment_deg),
-        max_dtheta=math.radians(p.max_dtheta_deg), human_radius=cfg.human.radius, safety_margin=p.safety_margin,
-        d_cf=r.d_cf, robot_circle_radius=r.body_circle_radius, robot_circle_offset=r.body_circle_offset,
-    )
-    path = episode_reference_path(scenario.grid, scenario.human_start, scenario.goal, params)
+    r = cfg.robot
+    path = episode_reference_path(scenario.grid, scenario.human_start, scenario.goal, env_planner_params(cfg))
     info = ScenarioInfo(scenario.name, scenario.grid, np.array(scenario.goal), path, cfg, 1.0 / cfg.rates.control_hz)
     if scenario.robot_start is not None:
         return info, tuple(scenario.robot_start)

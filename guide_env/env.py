@@ -30,7 +30,7 @@ from guide_env.geometry import (
 from guide_env.human import HumanModel, HumanParams
 from guide_env.maps import MapError
 from guide_env.observation import FLAT_KEYS, ObservationBuilder, observation_space
-from guide_env.planning import PlannerParams, episode_reference_path
+from guide_env.planning import env_planner_params, episode_reference_path
 from guide_env.robot import KinematicLaikago
 from guide_env.scenarios import Scenario, load_scenario
 from guide_env.sensors import Lidar, LoadCell, detect_human, localize
@@ -117,7 +117,7 @@ class GuideEnv(gym.Env):
             self._build_world(scenario)
         self.scenario = scenario
         hx, hy, hth = scenario.human_start
-        self.path = episode_reference_path(scenario.grid, (hx, hy, hth), scenario.goal, self._planner_params())
+        self.path = episode_reference_path(scenario.grid, (hx, hy, hth), scenario.goal, env_planner_params(self.cfg))
         rx, ry, ryaw = self._place(scenario)
         self.robot.reset(rx, ry, ryaw)
         pb.resetBasePositionAndOrientation(self.human_body, [hx, hy, self.cfg.human.height / 2], [0, 0, 0, 1], physicsClientId=self.client)
@@ -150,15 +150,6 @@ class GuideEnv(gym.Env):
         if self.cfg.scenario == "random_office":
             return load_scenario("random_office", seed=self.episode_seed)
         return self.scenario or load_scenario(self.cfg.scenario)
-
-    def _planner_params(self) -> PlannerParams:
-        p, r = self.cfg.planner, self.cfg.robot
-        return PlannerParams(
-            step_length=p.step_length, heading_increment=math.radians(p.heading_increment_deg),
-            max_dtheta=math.radians(p.max_dtheta_deg), human_radius=self.cfg.human.radius,
-            safety_margin=p.safety_margin, d_cf=r.d_cf, robot_circle_radius=r.body_circle_radius,
-            robot_circle_offset=r.body_circle_offset,
-        )
 
     # ------------------------------------------------------------------ step
     def step(self, action: np.ndarray):

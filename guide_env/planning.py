@@ -153,8 +153,19 @@ def plan_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray
                             f"({start[0]:.2f}, {start[1]:.2f}): no corridor with {need:.2f} m of "
                             "clearance connects them")
     nodes, stops, poses = _astar(lat, start, goal, dist if params.heuristic == "geodesic" else None)
-    path = _finish(lat, nodes, goal, stops)
-    return ReferencePath(path.points, stops=path.stops, stop_poses=tuple(poses))
+    return _finish(lat, nodes, goal, stops, poses)
+
+
+def env_planner_params(cfg) -> PlannerParams:
+    """The A*'s parameters from an env config (``EnvConfig``): GuideEnv's, the MPC's route's
+    and the deploy loop's reference path are the same."""
+    p, r = cfg.planner, cfg.robot
+    return PlannerParams(
+        step_length=p.step_length, heading_increment=math.radians(p.heading_increment_deg),
+        max_dtheta=math.radians(p.max_dtheta_deg), human_radius=cfg.human.radius,
+        safety_margin=p.safety_margin, d_cf=r.d_cf, robot_circle_radius=r.body_circle_radius,
+        robot_circle_offset=r.body_circle_offset,
+    )
 
 
 def episode_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray,
@@ -317,9 +328,11 @@ def _path_ok(lat: _Lattice, xy: np.ndarray) -> bool:
     return bool(ok.any(axis=1).all())
 
 
-def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int]) -> ReferencePath:
+def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int],
+            poses: list[tuple[float, float, float]]) -> ReferencePath:
     """Append the exact goal if it keeps the heading bound, resample, smooth where it stays safe
-    (never across a stop: the person turns there on the spot); ``stops`` are node indices."""
+    (never across a stop: the person turns there on the spot); ``stops`` are node indices,
+    ``poses`` the robot's at each."""
     p, grid = lat.p, lat.grid
     xy = nodes[:, :2]
     last = goal - xy[-1]
@@ -330,9 +343,9 @@ def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int]
     bounds = [0, *stops, len(xy) - 1]  # each stop node ends one piece and starts the next
     out_pieces = [_smooth_piece(lat, xy[a:b + 1]) for a, b in zip(bounds[:-1], bounds[1:])]
     out = np.vstack([out_pieces[0], *[piece[1:] for piece in out_pieces[1:]]])
-    path = ReferencePath(np.column_stack([out, _headings(out, float(nodes[0, 2]))]))
     ends = np.cumsum([0.0, *[float(np.hypot(*np.diff(piece, axis=0).T).sum()) for piece in out_pieces]])
-    return ReferencePath(path.points, stops=tuple(ends[1:-1]))
+    return ReferencePath(np.column_stack([out, _headings(out, float(nodes[0, 2]))]), stops=tuple(ends[1:-1]),
+                         stop_poses=tuple(poses), robot_checked=p.robot_check)
 
 
 def _smooth_piece(lat: _Lattice, xy: np.ndarray) -> np.ndarray:

@@ -42,6 +42,7 @@ import numpy as np
 
 from guide_env.controller import ActionScale, ScenarioInfo
 from guide_env.geometry import fixed_point
+from guide_env.planning import env_planner_params
 
 from .arrival import Arrival
 from .guidance import Guidance
@@ -49,7 +50,7 @@ from .human_planner import HumanMotionPlanner
 from .identification import IdentificationManoeuvre
 from .params import DEFAULT_CONFIG, MPCConfig, load_mpc_config
 from .robot_mpc import RobotMPC
-from .route import MapPoints, Route, path_planner_params
+from .route import MapPoints, Route
 from .safe_stop import SafeStop
 from .shield import Shield
 from .sight import SightPose
@@ -122,7 +123,7 @@ class MPCController:
             "identification_end_t": 0.0, "identified_alpha": float("nan"), "identified_beta": float("nan"),
             "identification_failed": False, "identification_lag": float("nan"),
         }
-        self.route = Route(grid, info.reference_path, goal, c.route, path_planner_params(cfg), g.d_cf, self.stats)
+        self.route = Route(grid, info.reference_path, goal, c.route, env_planner_params(cfg), g.d_cf, self.stats)
         self.route.plan_stops()
         points = MapPoints(grid, g, c.route)
         self.sight = SightPose(grid, info.reference_path, g, self.hp, c.safe_stop, c.route)

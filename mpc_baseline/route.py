@@ -45,8 +45,10 @@ class Route:
     def plan_stops(self) -> None:
         """Where no route lets the robot and rope follow the env's path (its start to the goal),
         take the one the A* plans with stops (``stop_cost``); else, or if that fails too, keep it."""
+        if self.path.robot_checked:  # the env's A* found the chain a route (reset needs no second search)
+            return
         start = self.path.points[0]
-        try:
+        try:  # a path given by hand may still be one the chain can follow
             plan_reference_path(self.grid, start, self.goal, self.planner)
             return
         except PlanningError:
@@ -101,17 +103,6 @@ class Route:
     def on_route(self, xd: np.ndarray) -> np.ndarray:
         """`on_route` for the person's arc length now."""
         return on_route(self.path, xd, self.s_h, self.params)
-
-
-def path_planner_params(cfg) -> PlannerParams:
-    """The reference path planner's parameters from the env config (as the env plans it)."""
-    p, r = cfg.planner, cfg.robot
-    return PlannerParams(
-        step_length=p.step_length, heading_increment=math.radians(p.heading_increment_deg),
-        max_dtheta=math.radians(p.max_dtheta_deg), human_radius=cfg.human.radius,
-        safety_margin=p.safety_margin, d_cf=r.d_cf, robot_circle_radius=r.body_circle_radius,
-        robot_circle_offset=r.body_circle_offset,
-    )
 
 
 class MapPoints:

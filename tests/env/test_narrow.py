@@ -15,9 +15,9 @@ from guide_env.maps import MapError
 from guide_env.narrow import NARROW_SUITE, narrow_scenario
 from guide_env.planning import PlanningError, episode_reference_path, plan_reference_path
 from guide_env.scenarios import load_scenario, scenario_problem
-from mpc_baseline.route import path_planner_params
+from guide_env.planning import env_planner_params
 
-PARAMS = path_planner_params(load_env_config())  # the env's A*, robot check on
+PARAMS = env_planner_params(load_env_config())  # the env's A*, robot check on
 PERSON = dataclasses.replace(PARAMS, robot_check=False)
 
 

@@ -18,7 +18,8 @@ from mpc_baseline.human_planner import HumanPlan, next_state, walking_speed
 from mpc_baseline.loop_params import RouteParams
 from mpc_baseline.params import HumanPlannerParams, MPCConfig, RobotGeometry, load_mpc_config
 from mpc_baseline.robot_mpc import RobotMPC, body_circles
-from mpc_baseline.route import MapPoints, Route, path_planner_params
+from guide_env.planning import env_planner_params
+from mpc_baseline.route import MapPoints, Route
 from mpc_baseline.safe_stop import SafeStop
 from mpc_baseline.sight import SightPose
 from mpc_baseline.stages import RobotStage, cached_solver, planner_params
@@ -112,7 +113,7 @@ class Scene:
     def route(self, route: RouteParams | None = None, s_h: float = 0.0) -> Route:
         cfg = self.info.config
         return Route(self.grid, self.path, np.asarray(self.info.goal, float), route or self.config.route,
-                     path_planner_params(cfg), cfg.robot.d_cf, {"path_replans": 0, "path_replan_failures": 0}, s_h)
+                     env_planner_params(cfg), cfg.robot.d_cf, {"path_replans": 0, "path_replan_failures": 0}, s_h)
 
     def sight(self) -> SightPose:
         return SightPose(self.grid, self.path, self.geometry, self.hp, self.config.safe_stop, self.config.route)
