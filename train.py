@@ -172,7 +172,8 @@ def stage_dagger(run: Run) -> None:
     for k in range(1, c.dagger.rounds + 1):
         folder = run.dagger / f"round_{k}"
         if not (folder / "policy" / "model.zip").exists():
-            kw = {**c.env_kwargs, "episode": {**c.env_kwargs.get("episode", {}), "time_limit": c.dagger.time_limit}}
+            kw = {**c.env_kwargs, "episode": {**c.env_kwargs.get("episode", {}), "time_limit": c.dagger.time_limit,
+                                                 "time_per_metre": 0.0}}
             jobs = plan_jobs(run.demo_scenarios(), c.dagger.episodes, t.train_seeds, np.random.default_rng([t.seed, 100 + k]),
                              expert=c.demos.expert, env_kwargs=kw, driver=str(driver),
                              beta=dagger_beta(c.dagger.beta, c.dagger.beta_decay, k))

@@ -130,7 +130,7 @@ def write_episode_video(
         scene = u.render()
         panel = ForcePanel(u.cfg.human.F_max, scene.shape[0], title=f"{controller_name}  seed {seed}  ({u.cfg.scenario})")
         ts, fs = [u.t], [u.traction.state.tension]
-        bar = tqdm(total=int(round(u.cfg.episode.time_limit / u.dt)), unit="step", desc=f"video {controller_name} {seed}",
+        bar = tqdm(total=int(round(u.time_limit / u.dt)), unit="step", desc=f"video {controller_name} {seed}",
                    disable=not progress, dynamic_ncols=True, leave=False)
         with imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=7,
                                 macro_block_size=16, ffmpeg_log_level="error") as writer:

@@ -1,8 +1,10 @@
 """The MPC's envelope in narrow spaces: 90-degree bends and doors off the side of a corridor.
 
-For each width pair (bends: corridor in x corridor out; doors: corridor x door) it runs the MPC
-on population humans and prints, as JSON and as two tables, the success rate, the mean time
-to goal over the successes, the state changes and the stops (planned and safe) per episode.
+For each width pair (bends: corridor in x corridor out; doors: corridor x door), and for the rest
+of the narrow suite, it runs the MPC on population humans and prints, as JSON and as three
+tables, the success rate, the mean time to goal over the successes, the state changes and the
+stops (planned and safe) per episode; the suite's table adds F_dot_rms over the planned stops'
+manoeuvres beside the rest of the route's.
 ``--certify`` adds the fewest stops the robot-checked A* finds for the route (its stop edges
 at a prohibitive cost, so it stops only where it must), for the MPC's stops to be compared
 against.
@@ -22,29 +24,33 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from guide_env.fileio import atomic_write_text  # noqa: E402
+from guide_env.narrow import NARROW_SUITE  # noqa: E402
 
 BEND_WIDTHS = (0.9, 1.0, 1.2, 1.5)  # m, corridor in (rows) x corridor out (columns)
 DOOR_CORRIDORS = (1.0, 1.2, 1.5)  # m (rows)
 DOOR_WIDTHS = (0.85, 1.0, 1.1, 1.3)  # m (columns)
+SUITE = ("bend_1.1_1.1", "side_door_0.9_1.0", "side_door_0.9_1.2", "u_turn", "pillar_0.9")  # the narrow suite's others
 CERTIFY_STOP_COST = 1000.0  # m: a stop only where no walk exists
+RESTART_S = 3.0  # s after a planned stop that still belong to its manoeuvre: the pull resumes
 
 
 def cases() -> list[str]:
     bends = [f"bend_{a}_{b}" for a in BEND_WIDTHS for b in BEND_WIDTHS]
     doors = [f"side_door_{d}_{c}" for c in DOOR_CORRIDORS for d in DOOR_WIDTHS]
-    return bends + doors
+    return bends + doors + list(SUITE)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=4, help="population-human episodes per case, seeds 0.. (default 4)")
     ap.add_argument("--workers", type=int, default=2, help="parallel episodes (default 2)")
-    ap.add_argument("--cases", default=None, help="comma-separated subset of the cases (default: all 28)")
+    ap.add_argument("--cases", default=None, help="comma-separated subset of the cases (default: all 33)")
     ap.add_argument("--certify", action="store_true", help="also the fewest stops the A* finds per case")
     ap.add_argument("--out", type=Path, default=Path("results/narrow_envelope"), help="output folder")
     ap.add_argument("--fresh", action="store_true", help="discard the episodes already in --out")
@@ -68,10 +74,24 @@ def run_case(job: tuple[str, int]) -> dict:
     case, seed = job
     r = run_episode("mpc", seed, {"scenario": case})
     m, stats = r.metrics, r.controller_stats or {}
+    manoeuvre, rest = force_rate_split(r.series["force"], r.series["planned_stop"], r.series["t"][1] - r.series["t"][0])
     return {"case": case, "seed": seed, "success": bool(m["success"]), "time_to_goal": float(m["time_to_goal"]),
             "n_state_changes": float(m["n_state_changes"]), "stops": float(stats.get("safe_stops", 0) + stats.get("planned_stops", 0)),
+            "planned_stops": float(stats.get("planned_stops", 0)),
             "human_collisions": float(m["human_collisions"]), "rope_contacts": float(m["rope_contacts"]),
-            "F_dot_rms": float(m["F_dot_rms"])}
+            "F_dot_rms": float(m["F_dot_rms"]), "F_dot_rms_manoeuvre": manoeuvre, "F_dot_rms_rest": rest}
+
+
+def force_rate_split(force: np.ndarray, stopped: np.ndarray, dt: float) -> tuple[float, float]:
+    """F_dot_rms (N/s) over the planned stops' manoeuvres (each stop and the RESTART_S after it,
+    the pull resuming) and over the rest of the episode; NaN where there is none. ``force`` has
+    a sample more than ``stopped``: the control step k takes the force from sample k to k + 1."""
+    rate = np.diff(np.linalg.norm(np.asarray(force, dtype=float).reshape(len(force), -1), axis=1)) / dt
+    mask = np.asarray(stopped, dtype=float)[: len(rate)] > 0.5
+    for end in np.flatnonzero(np.diff(mask.astype(int)) == -1):
+        mask[end + 1: end + 1 + int(round(RESTART_S / dt))] = True
+    rms = (lambda x: float(np.sqrt(np.mean(x ** 2))) if len(x) else math.nan)
+    return rms(rate[mask]), rms(rate[~mask])
 
 
 def fewest_stops(case: str) -> int | None:
@@ -108,8 +128,12 @@ def summarise(rows: list[dict], case_list: list[str], certified: dict[str, int |
         mine = [r for r in rows if r["case"] == case]
         wins = [r for r in mine if r["success"]]
         mean = (lambda key, rs: sum(r[key] for r in rs) / len(rs) if rs else math.nan)
+        finite = (lambda key: [r for r in mine if not math.isnan(r.get(key, math.nan))])
         out[case] = {"n": len(mine), "success": mean("success", mine), "time_to_goal": mean("time_to_goal", wins),
                      "n_state_changes": mean("n_state_changes", mine), "stops": mean("stops", mine),
+                     "planned_stops": mean("planned_stops", finite("planned_stops")),
+                     "F_dot_rms_manoeuvre": mean("F_dot_rms_manoeuvre", finite("F_dot_rms_manoeuvre")),
+                     "F_dot_rms_rest": mean("F_dot_rms_rest", finite("F_dot_rms_rest")),
                      "human_collisions": sum(r["human_collisions"] > 0 for r in mine),
                      "rope_contacts": sum(r["rope_contacts"] > 0 for r in mine)}
         if case in certified:
@@ -121,18 +145,34 @@ def _cell(s: dict | None, seeds: int) -> str:
     if s is None or not s["n"]:
         return "-"
     t = "-" if math.isnan(s["time_to_goal"]) else f"{s['time_to_goal']:.0f} s"
-    stops = f", {s['stops']:.1f} stops" + (f" (A*: {s['fewest_stops'] if s['fewest_stops'] is not None else 'none'})"
-                                           if "fewest_stops" in s else "")
+    stops = f", {s['n_state_changes']:.1f} changes, {s['stops']:.1f} stops" + _certified(s)
     hurt = "".join(f", {s[key]} with {what}" for key, what in (("human_collisions", "a collision"),
                                                                 ("rope_contacts", "a rope contact")) if s[key])
     short = f" (n = {s['n']})" if s["n"] != seeds else ""  # an interrupted run
     return f"{s['success']:.2f} / {t}{stops}{hurt}{short}"
 
 
+def _certified(s: dict) -> str:
+    if "fewest_stops" not in s:
+        return ""
+    return f" (A*: {s['fewest_stops'] if s['fewest_stops'] is not None else 'none'})"
+
+
+def _suite_row(case: str, s: dict | None) -> str:
+    if s is None or not s["n"]:
+        return f"| {case} | - | - | - | - | - | - |"
+    t = "-" if math.isnan(s["time_to_goal"]) else f"{s['time_to_goal']:.0f} s"
+    rate = (lambda v: "-" if math.isnan(v) else f"{v:.1f}")
+    return (f"| {case} | {s['success']:.2f} / {t} | {s['human_collisions']} / {s['rope_contacts']} | "
+            f"{s['n_state_changes']:.1f} | {s['planned_stops']:.1f} planned, {s['stops']:.1f} in all{_certified(s)} | "
+            f"{rate(s['F_dot_rms_manoeuvre'])} | {rate(s['F_dot_rms_rest'])} | {s['n']} |")
+
+
 def tables(summary: dict[str, dict], seeds: int) -> str:
-    lines = [f"MPC success rate / mean time to goal (successes), stops per episode (A*: the fewest a route the robot "
-             f"and rope can follow needs; none: it finds none), episodes with a human collision or rope contact; "
-             f"{seeds} population seeds from 0 (n = {seeds} per cell unless it says otherwise).", "",
+    lines = [f"MPC success rate / mean time to goal (successes), state changes and stops (planned and safe) per "
+             f"episode (A*: the fewest stops a route the robot and rope can follow needs; none: it finds none), "
+             f"episodes with a human collision or rope contact; {seeds} population seeds from 0 (n = {seeds} per "
+             "cell unless it says otherwise).", "",
              "| 90-degree bend, in -> out | " + " | ".join(f"{w}" for w in BEND_WIDTHS) + " |",
              "| --- |" + " --- |" * len(BEND_WIDTHS)]
     for a in BEND_WIDTHS:
@@ -141,6 +181,11 @@ def tables(summary: dict[str, dict], seeds: int) -> str:
               "| --- |" + " --- |" * len(DOOR_WIDTHS)]
     for c in DOOR_CORRIDORS:
         lines.append(f"| {c} m corridor | " + " | ".join(_cell(summary.get(f"side_door_{d}_{c}"), seeds) for d in DOOR_WIDTHS) + " |")
+    lines += ["", f"The narrow suite (paper_route_v2: evaluate.py). F_dot_rms (N/s) over the planned stops' manoeuvres "
+              f"(each stop and the {RESTART_S:.0f} s of pull after it) and over the rest of the route.", "",
+              "| scenario | success / time | episodes with a collision / rope contact | state changes | stops | "
+              "F_dot_rms manoeuvre | F_dot_rms rest | n |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines += [_suite_row(case, summary.get(case)) for case in NARROW_SUITE if case != "paper_route_v2"]
     return "\n".join(lines) + "\n"
 
 

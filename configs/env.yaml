@@ -76,8 +76,12 @@ sensors:
   lidar_sigma: 0.01
   lidar_bins: 24
   lidar_height: 0.3
-# seconds and metres; time_limit ends the episode as truncated
-episode: {time_limit: 150.0, goal_tolerance: 0.5, end_on_rope_contact: false, waypoints: 5,
+# seconds and metres. The episode ends as truncated after time_limit + time_per_metre x the
+# reference path's length: 6 s/m is the slowest population walker (0.034 m/s at F_th = 8 N,
+# 0.16 m/s at the MPC's 22 N reference pull), and 60 s covers the identification (12 s at most)
+# and about five planned stops of such a walker (each ~10 s: the pull eases, the robot
+# repositions, the pull restarts from standing)
+episode: {time_limit: 60.0, time_per_metre: 6.0, goal_tolerance: 0.5, end_on_rope_contact: false, waypoints: 5,
   waypoint_spacing: 0.5, history: 4, initial_rope_length: 1.1}
 # weights of each reward term, and the scales that make each comfort cost of order 0.1-1 per
 # episode at the simulated MPC's levels: guiding like the MPC returns about +2, standing still 0,

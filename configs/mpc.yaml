@@ -66,7 +66,7 @@ identification:           # manoeuvre + fit of v = alpha F + beta
   alpha_range: [0.004, 0.06]  # a fit outside these keeps alpha, beta above
   beta_range: [-0.15, 0.15]
   turn_limit: 0.4363323129985824  # 25 deg of path heading change ahead ends the manoeuvre
-  clearance_min: 0.5      # m: so does a place this close to a wall on the person's path ahead
+  clearance_min: 0.45     # m: so does a place this close to a wall on the person's path ahead (a 0.9 m door; a 1.0 m corridor's centre has 0.475)
   lateral_gain: 1.5       # path following while identifying
   yaw_gain: 2.0
 # The controller's parts (mpc_baseline/loop_params.py)
@@ -103,7 +103,9 @@ safe_stop:                # force eased down, robot repositioned (SafeStop, Sigh
   retarget_distance: 0.2  # m the person may move before the pose is chosen anew
 shield:                   # a walking person heading into a wall is stopped at once (Shield)
   horizon: 0.5            # s of their estimated track checked (reaction delay plus a 0.2 s step)
-  margin: 0.03            # m beyond r_h that track must keep from the map
+  margin: 0.03            # m beyond r_h that track must keep from the map ...
+  approach: 0.05          # m ... unless it nears the wall by less over the horizon (0.1 m/s: the UKF's
+                          # lateral velocity noise, 0.02-0.08 m/s, tripped it along 1.0 m corridors)
 arrival:                  # the straight pull to a goal by a wall (Arrival)
   radius: 1.0             # m: a standing person this near the goal ...
   force: 10.0             # N ... is pulled at this (over F_th) ...

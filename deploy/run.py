@@ -75,7 +75,7 @@ class RunConfig:
     log: Path = Path("runs/deploy.jsonl")
     seed: int = 0
     time_scale: float = 1.0
-    max_time_s: float | None = None  # default: the env's episode.time_limit
+    max_time_s: float | None = None  # default: the env's time limit for the route (EpisodeConfig.limit_for)
     env_config: str | None = None
     robot_options: dict[str, Any] = field(default_factory=dict)
 
@@ -311,7 +311,7 @@ def _loop(
     info = rig.info
     env_cfg: EnvConfig = info.config
     scale = ActionScale.from_config(env_cfg)
-    max_time = cfg.max_time_s if cfg.max_time_s is not None else env_cfg.episode.time_limit
+    max_time = cfg.max_time_s if cfg.max_time_s is not None else env_cfg.episode.limit_for(info.reference_path.length)
     goal = np.asarray(info.goal, dtype=float)
     applied = np.zeros(4)
     deadline = time.monotonic()

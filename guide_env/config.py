@@ -137,13 +137,20 @@ class SensorConfig:
 
 @dataclass
 class EpisodeConfig:
+    # s: the limit is time_limit + time_per_metre x the reference path's length, so that a long
+    # route with stops gives a slow walker the time a short one does
     time_limit: float = positive()
+    time_per_metre: float = nonnegative()  # s/m
     goal_tolerance: float = positive()
     end_on_rope_contact: bool
     waypoints: int = param(ge=1)
     waypoint_spacing: float = positive()
     history: int = param(ge=1)
     initial_rope_length: float = positive()
+
+    def limit_for(self, path_length: float) -> float:
+        """The episode's time limit (s) for a reference path of ``path_length`` metres."""
+        return self.time_limit + self.time_per_metre * path_length
 
 
 @dataclass

@@ -137,6 +137,7 @@ class GuideEnv(gym.Env):
         self._path_s = 0.0
         self._heading = hth
         self._ref_time = max(self.path.length / 0.5, 1.0)
+        self.time_limit = self.cfg.episode.limit_for(self.path.length)  # s
         info = ScenarioInfo(scenario.name, scenario.grid, np.array(scenario.goal), self.path, self.cfg, self.dt)
         self.scenario_info = info
         self.observer = ObservationBuilder(self.cfg, info, privileged=self.cfg.privileged)
@@ -184,7 +185,7 @@ class GuideEnv(gym.Env):
         if success:
             terms["success"] = self.cfg.reward.success
             reward += terms["success"]
-        truncated = bool(not terminated and self.t >= self.cfg.episode.time_limit - 1e-9)
+        truncated = bool(not terminated and self.t >= self.time_limit - 1e-9)
         info: dict[str, Any] = {"reward_terms": terms, "human_state": self.human.q, "tension": tension, "t": self.t}
         if terminated or truncated:
             info["metrics"] = self.episode_metrics(success)

@@ -196,19 +196,21 @@ def write_builtins(directory: Path = SCENARIO_DIR) -> None:
 
 
 def random_office(seed: int) -> Scenario:
-    """A seeded office: rooms on both sides of a corridor, doors 0.9-1.3 m, clutter in rooms.
+    """A seeded office: rooms on both sides of a 1.0-2.0 m corridor, each through a 0.9-1.3 m
+    door that opens sideways off it, clutter in rooms.
 
-    Draws are repeated (deterministically) until the A* with its robot-feasibility check finds
-    a route for the whole chain, so every seed is a feasible episode.
+    Draws are repeated (deterministically) until a person can walk from start to goal (the A*
+    for the person alone), so every seed is an episode; whether the robot and rope can follow,
+    or must stop to reposition, is the controller's problem.
     """
-    from guide_env.planning import PlanningError, plan_reference_path
+    from guide_env.planning import PlannerParams, PlanningError, plan_reference_path
 
     rng = np.random.default_rng([seed, 0x0FF1CE])
     for _ in range(20):
         sc = _draw_office(rng, seed)
         try:
             check_scenario(sc)
-            plan_reference_path(sc.grid, sc.human_start, sc.goal)
+            plan_reference_path(sc.grid, sc.human_start, sc.goal, PlannerParams(robot_check=False))
             return sc
         except (MapError, PlanningError):
             continue

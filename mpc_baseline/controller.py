@@ -2,7 +2,7 @@
 
 Per episode: an optional identification manoeuvre (`IdentificationManoeuvre`: the FCD ramps
 the tension slowly while the robot follows the reference path at the prior's speed; alpha and
-beta fitted from walked distance against force impulse), then guidance (`Guidance`): stage 1
+beta fitted from walked distance against force impulse; the `Shield` ends it early), then guidance (`Guidance`): stage 1
 (HumanMotionPlanner) at 5 Hz, warm-started, planning forces and robot poses along the
 reference path; stage 2 (RobotMPC) at every control step (20 Hz) tracking the plan's robot
 poses. The FCD is commanded the planned force magnitude of the next control step.
@@ -114,7 +114,7 @@ class MPCController:
         self.human_params = None
         self.step, self.F_cmd = 0, 0.0
         self.v_cmd = np.zeros(3)  # body velocity command after the robot's rate limits
-        self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction")}
+        self.planned: dict[str, list] = {k: [] for k in ("t", "force", "direction", "stop")}
         self.timing: dict[str, list[float]] = {"planner": [], "robot": []}
         self.stats = {
             "solver_failures": 0, "planner_failures": 0, "robot_failures": 0, "plans": 0,
@@ -148,6 +148,8 @@ class MPCController:
         command = None
         if self.mode is Mode.IDENTIFYING:
             command = self.manoeuvre.step(t, r.pose, r.human, r.force, r.walking >= 0.5, r.string_length)
+            if command is not None and r.walking >= 0.5 and self.shield.trips(r.human, r.pose, r.velocity):
+                command = None  # the manoeuvre ends; guiding's shield test below stops the person
             if command is None:
                 self._identified(t)  # -> GUIDING, which takes this step
             else:
@@ -237,10 +239,12 @@ class MPCController:
         self.planned["t"].append(t)
         self.planned["force"].append(force)
         self.planned["direction"].append(math.atan2(e[1], e[0]))
+        self.planned["stop"].append(float(self.mode is Mode.PLANNED_STOP))
 
     def planned_series(self) -> dict[str, np.ndarray] | None:
-        """At every control step: time (s), the commanded force magnitude (N) and the direction
-        (rad, world) the plan pulls in; None before the first step."""
+        """At every control step: time (s), the commanded force magnitude (N), the direction
+        (rad, world) the plan pulls in and whether a planned stop goes on (1) or not (0); None
+        before the first step."""
         if not self.planned["t"]:
             return None
         return {k: np.asarray(v, dtype=float) for k, v in self.planned.items()}

@@ -137,8 +137,9 @@ class IdentificationManoeuvre:
 
     def ends_ahead(self, s_robot: float, speed: float) -> bool:
         """The path turns within the next 2 s of travel plus a metre, or ends there, or the
-        person's path up to there passes a narrow place: the manoeuvre has no shield, and a
-        person walks the rope's line, not the path, which can meet a door jamb."""
+        person's path up to there passes a place narrower than a 1.0 m corridor: a person walks
+        the rope's line, not the path, which can meet a door jamb before the shield (which the
+        controller runs during the manoeuvre too) can stop them."""
         ip, path = self.params, self.route.path
         ahead = 2.0 * speed + 1.0
         s = np.linspace(s_robot, s_robot + ahead, 6)

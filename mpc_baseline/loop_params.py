@@ -94,11 +94,13 @@ class SafeStopParams:
 @dataclass(frozen=True)
 class ShieldParams:
     """A walking person whose estimated track over ``horizon`` (reaction delay plus the 0.2 s
-    decision step) comes within ``margin`` of a wall is stopped at once by a force drop (the
-    transition rule's jerk); then the safe stop repositions (`Shield`)."""
+    decision step) comes within ``margin`` of a wall, nearing it by ``approach`` or more, is
+    stopped at once by a force drop (the transition rule's jerk); then the safe stop
+    repositions (`Shield`)."""
 
     horizon: float  # s
     margin: float  # m beyond r_h
+    approach: float  # m the track nears the wall over the horizon: the estimate's lateral noise is below it
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from agents.demos import (
 )
 from agents.learned import flat_space, flatten_observation
 
-SHORT = {"episode": {"time_limit": 1.0}}
+SHORT = {"episode": {"time_limit": 1.0, "time_per_metre": 0.0}}
 
 
 def _demos(n_steps: tuple[int, ...]) -> Demos:

@@ -7,7 +7,7 @@ import pytest
 
 from agents.demos import generate, load_demos, plan_jobs
 
-SHORT = {"episode": {"time_limit": 1.0}}
+SHORT = {"episode": {"time_limit": 1.0, "time_per_metre": 0.0}}
 
 
 @pytest.mark.slow

@@ -106,7 +106,7 @@ def test_bad_arguments_fail_in_the_parent_before_any_episode(tmp_path, capsys, m
 
 def test_video_replays_the_first_seeds_of_each_controller(tmp_path) -> None:
     config = tmp_path / "short.yaml"
-    config.write_text("episode: {time_limit: 1.0}\n")
+    config.write_text("episode: {time_limit: 1.0, time_per_metre: 0.0}\n")
     out = tmp_path / "eval"
     argv = ["--controllers", "stand,baseline", "--scenario", "corridor", "--episodes", "2", "--workers", "1",
             "--config", str(config), "--out", str(out), "--video", "1", "--video-view", "top"]

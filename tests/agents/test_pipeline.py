@@ -29,7 +29,7 @@ TINY = textwrap.dedent("""
       learning_rate: lin_3e-4
       policy_kwargs: {net_arch: {pi: [16], vf: [16]}, activation_fn: tanh}
       normalize: {norm_obs: true, norm_reward: false}
-      env_kwargs: {episode: {time_limit: 1.5}}
+      env_kwargs: {episode: {time_limit: 1.5, time_per_metre: 0.0}}
     training: {scenarios: [corridor, l_turn], checkpoint_every: 64, workers: 1}
     demos: {expert: baseline, episodes: 2, scenarios: [corridor]}
     bc: {epochs: 2}

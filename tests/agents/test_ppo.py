@@ -124,7 +124,7 @@ def test_only_worker_envs_ignore_ctrl_c():
 
 
 def test_scenario_mix_draws_training_scenarios_and_seeds():
-    env = ScenarioMixEnv(["corridor", "l_turn"], (10, 20), {"episode": {"time_limit": 0.5}}, office_pool=8, shield=False)
+    env = ScenarioMixEnv(["corridor", "l_turn"], (10, 20), {"episode": {"time_limit": 0.5, "time_per_metre": 0.0}}, office_pool=8, shield=False)
     env.reset(seed=0)
     seen, seeds = set(), set()
     for _ in range(8):
@@ -138,7 +138,7 @@ def test_scenario_mix_draws_training_scenarios_and_seeds():
 
 
 def test_bc_term_decays_and_pulls_toward_the_demos():
-    env = VecNormalize(DummyVecEnv([lambda: ScenarioMixEnv(["corridor"], (0, 10), {"episode": {"time_limit": 2.0}}, office_pool=8, shield=False)]),
+    env = VecNormalize(DummyVecEnv([lambda: ScenarioMixEnv(["corridor"], (0, 10), {"episode": {"time_limit": 2.0, "time_per_metre": 0.0}}, office_pool=8, shield=False)]),
                        norm_obs=True, norm_reward=False)
     model = BCRegularisedPPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=2, seed=0, device="cpu",
                              policy_kwargs={"net_arch": [16]})
@@ -165,7 +165,7 @@ def test_bc_term_decays_and_pulls_toward_the_demos():
 def test_without_demos_the_update_is_sb3s():
     """The train() override is SB3's PPO update to the bit when the BC term is off."""
     def trained(cls):
-        env = VecNormalize(DummyVecEnv([lambda: ScenarioMixEnv(["corridor"], (0, 10), {"episode": {"time_limit": 2.0}}, office_pool=8, shield=False)]),
+        env = VecNormalize(DummyVecEnv([lambda: ScenarioMixEnv(["corridor"], (0, 10), {"episode": {"time_limit": 2.0, "time_per_metre": 0.0}}, office_pool=8, shield=False)]),
                            norm_obs=True, norm_reward=False)
         model = cls("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=2, seed=0, device="cpu",
                     learning_rate=1e-3, policy_kwargs={"net_arch": [16]})
@@ -181,7 +181,7 @@ def test_without_demos_the_update_is_sb3s():
 def test_scenario_mix_redraws_a_seed_without_a_feasible_path(monkeypatch):
     from guide_env.planning import PlanningError
 
-    env = ScenarioMixEnv(["corridor"], (0, 1000), {"episode": {"time_limit": 0.5}}, office_pool=8, shield=False)
+    env = ScenarioMixEnv(["corridor"], (0, 1000), {"episode": {"time_limit": 0.5, "time_per_metre": 0.0}}, office_pool=8, shield=False)
     inner, calls = env._env("corridor"), []
     plain = inner.reset
 

@@ -148,7 +148,7 @@ def test_the_shield_circles_are_the_mpc_geometry_and_cover_the_chassis(shield_fa
 def _drive_in_the_corridor(shield: bool) -> tuple[int, float, bool, dict]:
     """Full speed sideways towards the corridor's wall (0.75 m off), the reel at zero force, for 4 s:
     the steps run, the least collision reward term, whether the episode ended early, the last info."""
-    env = ScenarioMixEnv(["corridor"], (0, 10), {"episode": {"time_limit": 4.0}}, office_pool=8, shield=shield)
+    env = ScenarioMixEnv(["corridor"], (0, 10), {"episode": {"time_limit": 4.0, "time_per_metre": 0.0}}, office_pool=8, shield=shield)
     try:
         obs, _ = env.reset(seed=0)
         steps, worst, done = 0, 0.0, False

@@ -78,7 +78,7 @@ def test_a_user_file_is_checked_like_the_shipped_one(tmp_path):
         ({"robot": {"accel_max": [1.0, 1.0]}}, "robot.accel_max: must be a list of 3, got [1.0, 1.0]"),
         ({"robot": {"accel_max": [1.0, 0.0, 2.0]}}, "robot.accel_max[1]: must be > 0, got 0.0"),
         ({"robot": {"vx_min": 0.1}}, "robot.vx_min: must be < 0, got 0.1"),
-        ({"episode": {"time_limit": 0}}, "episode.time_limit: must be > 0, got 0.0"),
+        ({"episode": {"time_limit": 0, "time_per_metre": 0.0}}, "episode.time_limit: must be > 0, got 0.0"),
         ({"episode": {"history": 0}}, "episode.history: must be >= 1, got 0"),
         ({"reward": {"collision": -2.0}}, "reward.collision: must be >= 0, got -2.0"),
         ({"traction": "bungee"}, "traction: must be one of ('fcd', 'elastic', 'inelastic'), got 'bungee'"),

@@ -188,3 +188,22 @@ def test_a_person_touching_a_wall_collides_and_one_a_centimetre_off_does_not(env
             y += gap_at(y) - target
         assert abs(gap_at(y) - target) < 2e-3
         assert u._touches_wall(body) is touching
+
+
+def test_the_time_limit_grows_with_the_reference_path():
+    """A route twice as long gives a slow walker twice the walking time (episode.time_per_metre)."""
+    limits = {}
+    for scenario in ("doorway", "corridor"):
+        env = gym.make("GuideDog-v0", scenario=scenario, episode={"time_limit": 0.5, "time_per_metre": 0.1})
+        env.reset(seed=0)
+        u = env.unwrapped
+        limits[scenario] = u.time_limit
+        assert u.time_limit == pytest.approx(0.5 + 0.1 * u.path.length)
+        steps, truncated = 0, False
+        while not truncated:
+            _, _, terminated, truncated, _ = env.step(np.zeros(4, dtype=np.float32))
+            assert not terminated
+            steps += 1
+        assert steps * u.dt == pytest.approx(u.time_limit, abs=u.dt)
+        env.close()
+    assert limits["corridor"] > limits["doorway"]

@@ -133,7 +133,7 @@ def test_render_before_reset_says_so():
 
 def test_record_video_writes_an_mp4(tmp_path):
     folder = tmp_path / "videos"
-    env = gym.wrappers.RecordVideo(_env("top", episode={"time_limit": 1.0}), str(folder), episode_trigger=lambda i: True,
+    env = gym.wrappers.RecordVideo(_env("top", episode={"time_limit": 1.0, "time_per_metre": 0.0}), str(folder), episode_trigger=lambda i: True,
                                    disable_logger=True)
     env.reset(seed=0)
     steps = 0
@@ -150,7 +150,7 @@ def test_record_video_writes_an_mp4(tmp_path):
 
 @pytest.mark.parametrize("every", [1, 2])
 def test_write_episode_video_writes_the_episode_with_its_force_trace(tmp_path, every):
-    path = write_episode_video("baseline", 0, {"scenario": "corridor", "episode": {"time_limit": 2.0}}, None,
+    path = write_episode_video("baseline", 0, {"scenario": "corridor", "episode": {"time_limit": 2.0, "time_per_metre": 0.0}}, None,
                                tmp_path / "v.mp4", view="chase", every=every, progress=False)
     assert path == tmp_path / "v.mp4"
     frames = iio.imread(path)
@@ -165,7 +165,7 @@ def test_write_episode_video_writes_the_episode_with_its_force_trace(tmp_path, e
 
 
 def test_write_videos_names_each_controller_and_seed(tmp_path):
-    kw = {"scenario": "corridor", "episode": {"time_limit": 0.5}}
+    kw = {"scenario": "corridor", "episode": {"time_limit": 0.5, "time_per_metre": 0.0}}
     paths = write_videos(tmp_path, ["baseline", "baseline_elastic"], [0, 3], kw, None, view="top", every=1, progress=False)
     expected = [video_path(tmp_path, n, s) for n in ("baseline", "baseline_elastic") for s in (0, 3)]
     assert paths == expected and expected[0] == tmp_path / "videos" / "baseline__0.mp4"

@@ -3,6 +3,7 @@ random offices start clear of walls with a reachable goal; offices are reproduci
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,9 +14,10 @@ import guide_env.scenarios as scenarios
 from guide_env.config import load_env_config
 from guide_env.loader import ConfigError
 from guide_env.maps import MapError
-from guide_env.planning import PlannerParams, plan_reference_path
+from guide_env.planning import PlannerParams, PlanningError, plan_reference_path
 from guide_env.reference_path import ReferencePath
-from guide_env.scenarios import BUILTINS, SCENARIO_DIR, Scenario, _builtin, check_scenario, load_scenario, random_office
+from guide_env.scenarios import (BUILTINS, SCENARIO_DIR, Scenario, _builtin, _draw_office, check_scenario, load_scenario,
+                                 random_office)
 
 # Seeds whose office is drawn and planned in well under a second (seeds 0, 2 and 5 take 8-35 s).
 FAST_OFFICES = (1, 3, 4)
@@ -80,12 +82,21 @@ def test_builtin_names_load_their_files() -> None:
 
 @pytest.mark.parametrize("seed", FAST_OFFICES)
 def test_random_office_seeds_are_feasible(seed: int) -> None:
-    """Each office is named by its seed, starts the human clear of walls and has a route the chain can follow."""
+    """Each office is named by its seed, starts the human clear of walls and has a route a person can walk."""
     sc = random_office(seed)
     assert sc.name == f"random_office:{seed}" and sc.robot_start is None
     assert sc.grid.clearance(np.array(sc.human_start[:2])) >= load_env_config().human.radius
     assert -np.pi <= sc.human_start[2] <= np.pi
-    _assert_chain_reaches_goal(sc, plan_reference_path(sc.grid, sc.human_start, sc.goal, _params()))
+    _assert_chain_reaches_goal(sc, plan_reference_path(sc.grid, sc.human_start, sc.goal, replace(_params(), robot_check=False)))
+
+
+def test_random_office_keeps_an_office_the_chain_cannot_follow() -> None:
+    """Seed 1000002's first draw is walkable but has no route for the robot and rope: it is kept
+    (an episode where the controller must stop and reposition), not redrawn."""
+    first = _draw_office(np.random.default_rng([1000002, 0x0FF1CE]), 1000002)
+    with pytest.raises(PlanningError):
+        plan_reference_path(first.grid, first.human_start, first.goal, _params())
+    _assert_same_scenario(first, random_office(1000002))
 
 
 def test_random_office_is_deterministic_per_seed() -> None:

@@ -45,7 +45,7 @@ def test_no_controller_or_run_loop_reads_the_truth() -> None:
 def test_f_max_is_read_from_the_env_config_by_metric_and_planner() -> None:
     from mpc_baseline.controller import MPCController
 
-    env = gym.make("GuideDog-v0", scenario="corridor", human={"F_max": 20.0}, episode={"time_limit": 2.0})
+    env = gym.make("GuideDog-v0", scenario="corridor", human={"F_max": 20.0}, episode={"time_limit": 2.0, "time_per_metre": 0.0})
     obs, info = env.reset(seed=0)
     controller = MPCController()
     controller.reset(info["scenario"])

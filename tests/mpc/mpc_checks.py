@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -131,6 +132,28 @@ class Scene:
         sight = SightPose(self.grid, route.path, self.geometry, self.hp, self.config.safe_stop, self.config.route)
         return SafeStop(self.grid, self.geometry, self.hp, self.config.safe_stop, route, sight, self.arrival(),
                         self.stage2(), stats)
+
+
+def drawn_office_scene(seed: int, draw: int) -> Scene:
+    """The Scene of random_office's ``draw``-th office for ``seed`` (0: the first), saved as a
+    scenario file: a regression found on an office that random_office no longer returns (it
+    once redrew those the robot and rope could not follow)."""
+    import tempfile
+
+    import yaml
+
+    from guide_env.maps import save_map
+    from guide_env.scenarios import _draw_office
+
+    rng = np.random.default_rng([seed, 0x0FF1CE])
+    for _ in range(draw + 1):
+        office = _draw_office(rng, seed)
+    folder = Path(tempfile.mkdtemp(prefix="office_"))
+    save_map(office.grid, folder / "office_map.yaml")
+    body = {"name": f"{office.name}#{draw}", "map": "office_map.yaml",
+            "human_start": [float(v) for v in office.human_start], "goal": [float(v) for v in office.goal]}
+    (folder / "office.yaml").write_text(yaml.safe_dump(body, sort_keys=False))
+    return scene(str(folder / "office.yaml"))
 
 
 def scene(scenario: str, seed: int = 0, **env_kwargs) -> Scene:

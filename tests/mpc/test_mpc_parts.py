@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from guide_env.geometry import fixed_point
-from mpc_checks import scene
+from mpc_checks import drawn_office_scene, scene
 from mpc_baseline.guidance import Guidance, PlanCheck
 from mpc_baseline.identification import IdentificationManoeuvre
 from mpc_baseline.robot_mpc import body_circles
@@ -63,8 +63,15 @@ def test_shield_sees_a_person_walking_into_a_wall():
     human = wall + 0.45 * away
     pose = np.array([*(human + 1.4 * np.array([away[1], -away[0]])), 0.3])
     c, s = np.cos(pose[2]), np.sin(pose[2])
-    for velocity, expected in ((-0.5 * away, True), (0.5 * np.array([away[1], -away[0]]), False), (0.5 * away, False)):
+    along = np.array([away[1], -away[0]])
+    for velocity, expected in ((-0.5 * away, True), (0.5 * along, False), (0.5 * away, False)):
         body = np.array([c * velocity[0] + s * velocity[1], -s * velocity[0] + c * velocity[1]])  # robot frame
+        assert shield.trips(human, pose, body) is expected
+    # 3 cm outside the margin, walking along the wall: the estimate's lateral noise (0.06 m/s
+    # towards it) does not trip it, a person drifting in at 0.2 m/s does
+    human = wall + (0.5 * sc.grid.resolution + sc.geometry.r_h + 0.06) * away
+    for velocity, expected in ((0.4 * along - 0.06 * away, False), (0.4 * along - 0.2 * away, True)):
+        body = np.array([c * velocity[0] + s * velocity[1], -s * velocity[0] + c * velocity[1]])
         assert shield.trips(human, pose, body) is expected
 
 
@@ -98,15 +105,28 @@ def test_a_plan_whose_rope_crosses_a_wall_is_cut_where_it_does():
 
 def test_the_identification_manoeuvre_ends_before_a_narrow_place():
     """corridor is straight and 1.46 m wide (0.73 m of clearance on its centre line): the
-    manoeuvre, which has no shield, runs on; asked for 0.8 m, the same corridor ends it.
-    Regression: on random_office seed 2015 a person walking the rope's line, not the path,
-    through a door right at the start hit its jamb during the manoeuvre."""
+    manoeuvre runs on; asked for 0.8 m, the same corridor ends it. Regression: on random_office
+    seed 2015 a person walking the rope's line, not the path, through a door right at the start
+    hit its jamb during the manoeuvre."""
     sc = scene("corridor")
     route, ip = sc.route(s_h=1.0), sc.config.identification
     for clearance_min, ends in ((ip.clearance_min, False), (0.8, True)):
         manoeuvre = IdentificationManoeuvre(dataclasses.replace(ip, clearance_min=clearance_min), route, sc.grid,
                                             sc.config.robot, 0.05, 0.0)
         assert manoeuvre.ends_ahead(route.s_h + 1.4, 0.3) is ends
+
+
+def test_the_identification_manoeuvre_runs_in_a_one_metre_corridor():
+    """The first 4 m of bend_1.0_1.5 are a straight 1.0 m corridor: the manoeuvre runs on there,
+    and ends before the 0.9 m door of side_door_0.9_1.0 (its 1.0 m corridor turns through it)."""
+    sc = scene("bend_1.0_1.5")
+    route, ip = sc.route(s_h=0.0), sc.config.identification
+    manoeuvre = IdentificationManoeuvre(ip, route, sc.grid, sc.config.robot, 0.05, 0.0)
+    assert not manoeuvre.ends_ahead(route.s_h + 1.4, 0.3)
+    sc = scene("side_door_0.9_1.0")
+    route = sc.route(s_h=0.0)
+    door = sc.path.project(sc.path.points[np.argmin(sc.grid.clearance(sc.path.points[:, :2])), :2])
+    assert IdentificationManoeuvre(ip, route, sc.grid, sc.config.robot, 0.05, 0.0).ends_ahead(door - 1.5, 0.3)
 
 
 def test_the_arrival_pull_needs_a_clear_straight_walk_to_the_goal():
@@ -141,11 +161,11 @@ def test_the_safe_stop_ends_at_its_target_or_its_timeout():
 
 
 def test_a_plan_into_the_door_across_the_corridor_is_cut():
-    """random_office:1000002 leaves a room into a 1.3 m corridor with a door straight across:
+    """random_office 1000002's second draw leaves a room into a 1.3 m corridor with a door straight across:
     a plan parking the robot in that door, a rope length from the person and clear of the map,
     is cut at once (the person would then stand between the robot and the way on), unless the
     goal is near. Sight poses keep to the route too."""
-    sc = scene("random_office:1000002")
+    sc = drawn_office_scene(1000002, 1)
     g, N, route = sc.geometry, sc.hp.N, sc.config.route
     human, xd, yaw = np.array([8.9, 6.1]), np.array([8.9, 4.85]), -np.pi / 2
     assert sc.grid.clearance(human) >= g.r_h + g.d_s
@@ -210,10 +230,10 @@ def test_a_rejected_plan_seeds_the_next_cold_start_once():
     """Stage 1 sees only the map points near its own guess; a plan the full-map check rejects
     starts the next solve (its points then include the walls it came near), but a seeded
     plan rejected again goes back to the sight guess, so no reject feeds on itself.
-    Regressions: random_office 1000002's restart was rejected call after call from the same
+    Regressions: random_office 1000002's (its second draw's) restart was rejected call after call from the same
     sight guess, 5 mm too near a wall it had not seen (the person stood 140 s); seeding from
     seeded rejects kept random_office 3003 on plans that left the route."""
-    sc = scene("random_office:1000002")
+    sc = drawn_office_scene(1000002, 1)
     N, ip = sc.hp.N, sc.config.identification
     human, xd, yaw = np.array([8.9, 6.1]), np.array([8.9, 4.85]), -np.pi / 2  # off the route: rejected
     pose = np.array([*xd, yaw])
