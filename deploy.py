@@ -54,7 +54,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--log", type=Path, default=Path(f"runs/deploy_{stamp}.jsonl"), help="JSONL log: header, one line per tick, summary. Default: runs/deploy_<time>.jsonl")
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="--robot sim only: run the loop this many times faster than real time (the HIL emulator's clock is the sim's). Default: 1")
-    p.add_argument("--max-time", type=float, default=None, help="stop after this many seconds of run time. Default: the env's episode time limit (150 s)")
+    p.add_argument("--max-time", type=float, default=None, help="stop after this many seconds of run time. Default: the env's time limit for the route (60 s + 6 s per metre of the reference path)")
     p.add_argument("--config", default=None, help="env config YAML (rates, limits, sensors). Default: configs/env.yaml")
     p.add_argument("--robot-option", type=_robot_option, action="append", default=[], metavar="KEY=VALUE",
                    help="hardware robot setting, repeatable: a field of LaikagoConfig (lcm_url, side_scale, ...) or Go1Config (sdk_path, robot_ip, ...)")

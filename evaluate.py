@@ -41,7 +41,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--controllers", default="baseline", help="comma-separated names (see agents/registry.py); NAME:PATH loads a model")
-    p.add_argument("--scenario", default="paper_route", help="built-in name (corridor, l_turn, doorway, paper_route, random_office) or a scenario YAML path")
+    p.add_argument("--scenario", default="paper_route", help="built-in name (corridor, l_turn, doorway, paper_route, random_office[:SEED]), one of the narrow suite (bend_IN_OUT, side_door_DOOR_CORRIDOR, u_turn, pillar_GAP, paper_route_v2; guide_env/narrow.py) or a scenario YAML path")
     p.add_argument("--episodes", type=int, default=20, help="episodes per controller")
     p.add_argument("--seed", type=int, default=0, help="first episode seed; episode k uses seed + k")
     p.add_argument("--workers", type=int, default=max(1, min(4, mp.cpu_count())), help="parallel worker processes")

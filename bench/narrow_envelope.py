@@ -11,7 +11,7 @@ against.
 
 Run: ``.venv/bin/python bench/narrow_envelope.py [--seeds 4] [--workers 2] [--certify]``.
 Episodes are appended to ``OUT/episodes.jsonl`` as they finish; a second run resumes (``--fresh``
-starts over). OUT/summary.json and OUT/summary.md hold the result.
+starts over, as it must after a change to the code). OUT/summary.json and OUT/summary.md hold the result.
 """
 
 from __future__ import annotations
@@ -71,10 +71,13 @@ def run_case(job: tuple[str, int]) -> dict:
     """One MPC episode; its outcome as a JSON-ready dict."""
     from agents.evaluation import run_episode
 
+    from guide_env.config import load_env_config
+
     case, seed = job
     r = run_episode("mpc", seed, {"scenario": case})
     m, stats = r.metrics, r.controller_stats or {}
-    manoeuvre, rest = force_rate_split(r.series["force"], r.series["planned_stop"], r.series["t"][1] - r.series["t"][0])
+    dt = 1.0 / load_env_config().rates.control_hz
+    manoeuvre, rest = force_rate_split(r.series["force"], r.series["planned_stop"], dt)
     return {"case": case, "seed": seed, "success": bool(m["success"]), "time_to_goal": float(m["time_to_goal"]),
             "n_state_changes": float(m["n_state_changes"]), "stops": float(stats.get("safe_stops", 0) + stats.get("planned_stops", 0)),
             "planned_stops": float(stats.get("planned_stops", 0)),
@@ -164,7 +167,7 @@ def _suite_row(case: str, s: dict | None) -> str:
     t = "-" if math.isnan(s["time_to_goal"]) else f"{s['time_to_goal']:.0f} s"
     rate = (lambda v: "-" if math.isnan(v) else f"{v:.1f}")
     return (f"| {case} | {s['success']:.2f} / {t} | {s['human_collisions']} / {s['rope_contacts']} | "
-            f"{s['n_state_changes']:.1f} | {s['planned_stops']:.1f} planned, {s['stops']:.1f} in all{_certified(s)} | "
+            f"{s['n_state_changes']:.1f} | {rate(s['planned_stops'])} planned, {s['stops']:.1f} in all{_certified(s)} | "
             f"{rate(s['F_dot_rms_manoeuvre'])} | {rate(s['F_dot_rms_rest'])} | {s['n']} |")
 
 

@@ -145,11 +145,11 @@ class MPCController:
         self.step += 1
         r = Reading.of(observation)
         g, stop = self.guidance, self.safe_stop
-        command = None
+        command, tripped = None, False
         if self.mode is Mode.IDENTIFYING:
             command = self.manoeuvre.step(t, r.pose, r.human, r.force, r.walking >= 0.5, r.string_length)
             if command is not None and r.walking >= 0.5 and self.shield.trips(r.human, r.pose, r.velocity):
-                command = None  # the manoeuvre ends; guiding's shield test below stops the person
+                command, tripped = None, True  # the manoeuvre ends and the person is stopped below
             if command is None:
                 self._identified(t)  # -> GUIDING, which takes this step
             else:
@@ -172,9 +172,9 @@ class MPCController:
                         self.route.stop_made()
                     g.adopt(candidate)  # -> GUIDING (in a stop, once the robot is repositioned)
                     self.mode = Mode.GUIDING
-            if self.mode is Mode.GUIDING and q and self.shield.trips(r.human, r.pose, r.velocity):
+            if tripped or (self.mode is Mode.GUIDING and q and self.shield.trips(r.human, r.pose, r.velocity)):
                 self.stats["shield_stops"] += 1
-                self._stop(t)  # GUIDING -> SAFE_STOP; the jerk stops the person at their next step
+                self._stop(t)  # GUIDING -> SAFE_STOP (a planned stop stays one); the jerk stops the person at their next step
                 self.F_cmd = min(self.F_cmd, stop.params.stop_force)
             if self.mode is Mode.GUIDING and g.plan is not None and not g.ran_out(t):
                 u = g.track(t, r.pose, r.human, q, self.v_cmd)

@@ -4,9 +4,10 @@ Stage 1 plans against a few map points near its guess and is checked on the whol
 the person walks the estimated rope line with a reaction delay, not the plan. When their
 estimated track over the shield's horizon enters the wall margin while nearing the wall (by
 ``approach``: a track along a wall, as in a 1.0 m corridor, only wobbles by the estimate's
-noise), the controller drops the force (the transition rule's jerk stops them at their next
-step) and the safe stop begins. The distance to the wall is to the nearest wall cell's edge,
-continuous: the grid's per-cell clearance steps by 5 cm, more than the margin.
+noise), or the track reaches the wall itself, the controller drops the force (the transition
+rule's jerk stops them at their next step) and the safe stop begins. The distance to the wall
+is continuous, to the nearest wall cell: the grid's per-cell clearance steps by 5 cm, more than
+the margin.
 """
 
 from __future__ import annotations
@@ -33,17 +34,21 @@ class Shield:
 
     def trips(self, human: np.ndarray, pose: np.ndarray, velocity: np.ndarray) -> bool:
         """The person at ``human`` with the estimated velocity ``velocity`` (robot frame, the
-        observation's human_velocity) comes within r_h + margin of a wall over the horizon and is
-        getting closer to it."""
+        observation's human_velocity) comes within r_h + margin of a wall over the horizon,
+        nearing it by ``approach`` or more, or reaches the wall (within r_h) nearing it at all."""
         c, s = math.cos(pose[2]), math.sin(pose[2])
         vb = np.asarray(velocity, dtype=float)
         v = np.array([c * vb[0] - s * vb[1], s * vb[0] + c * vb[1]])
         track = human + np.linspace(0.0, self.params.horizon, 6)[:, None] * v
         clear = self.wall_distance(track)
-        return bool(clear.min() < self.r_h + self.params.margin and clear[0] - clear[-1] >= self.params.approach)
+        nearing = clear[0] - clear[-1]
+        if clear.min() < self.r_h and nearing > 0:  # the track reaches the wall, however slowly
+            return True
+        return bool(clear.min() < self.r_h + self.params.margin and nearing >= self.params.approach)
 
     def wall_distance(self, xy: np.ndarray) -> np.ndarray:
-        """Distance (m) from points (n, 2) to the nearest wall cell's edge (its centre less half a cell)."""
+        """Distance (m) from points (n, 2) to the nearest wall cell's centre less half a cell (its
+        edge, within 1 cm off the cell's axes)."""
         if self.tree is None:
             return np.full(len(xy), np.inf)
         d, _ = self.tree.query(np.asarray(xy, dtype=float))

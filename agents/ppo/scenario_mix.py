@@ -33,7 +33,7 @@ class ScenarioMixEnv(gym.Env):
     One GuideEnv per map is kept, so built worlds are reused. ``random_office`` draws from a
     pool of ``office_pool`` offices (seeds from the training range, drawn by this env's
     stream): generating an office costs up to ~10 s, longer than most episodes. An office
-    without a feasible reference path is replaced in the pool. With ``shield`` the actions
+    that fails to reset (a map or planning error) is replaced in the pool. With ``shield`` the actions
     pass the :class:`~agents.shield.BrakingShield`, as the learned controllers' do, so PPO
     learns in the loop it is deployed in.
     """
@@ -81,7 +81,7 @@ class ScenarioMixEnv(gym.Env):
                 self.current, self.current_name = self._env(key), name
                 self.last_obs, info = self.current.reset(seed=episode_seed)
             except (PlanningError, MapError):
-                # An office with no reference path the robot can follow: replace it in the pool.
+                # An office that cannot be an episode: replace it in the pool.
                 self.skipped += 1
                 if key in self.offices:
                     self.offices.remove(key)

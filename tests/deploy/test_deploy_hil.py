@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -56,7 +57,9 @@ def test_hil_corridor_reaches_the_goal_and_exits_0(tmp_path):
     print(f"HIL corridor: {summary['t']:.2f} s sim, jitter {summary['jitter']}")
     assert header["config"]["fcd"] == "emulator" and header["reference_path"]
     assert summary["success"] and summary["reason"] == "goal reached"
-    assert summary["t"] < header["env"]["episode"]["time_limit"]
+    episode, path = header["env"]["episode"], np.asarray(header["reference_path"], dtype=float)[:, :2]
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    assert summary["t"] < episode["time_limit"] + episode["time_per_metre"] * length
     assert summary["fcd_state"] == "IDLE" and summary["robot_command"] == [0.0, 0.0, 0.0]
     # The firmware's force loop held the rope: measured load cell near the 18 N setpoint once walking.
     forces = [t["meas"]["force"] for t in ticks if t["t"] > 5.0]

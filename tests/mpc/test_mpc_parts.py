@@ -67,12 +67,16 @@ def test_shield_sees_a_person_walking_into_a_wall():
     for velocity, expected in ((-0.5 * away, True), (0.5 * along, False), (0.5 * away, False)):
         body = np.array([c * velocity[0] + s * velocity[1], -s * velocity[0] + c * velocity[1]])  # robot frame
         assert shield.trips(human, pose, body) is expected
-    # 3 cm outside the margin, walking along the wall: the estimate's lateral noise (0.06 m/s
-    # towards it) does not trip it, a person drifting in at 0.2 m/s does
-    human = wall + (0.5 * sc.grid.resolution + sc.geometry.r_h + 0.06) * away
-    for velocity, expected in ((0.4 * along - 0.06 * away, False), (0.4 * along - 0.2 * away, True)):
+    # 2 cm outside the margin, walking along the wall: the estimate's lateral noise (0.06 m/s
+    # towards it) takes the track into the margin but does not trip it; a person drifting in at
+    # 0.2 m/s does, and so does one whose track reaches the wall, however slowly
+    human = wall + (0.5 * sc.grid.resolution + sc.geometry.r_h + 0.05) * away
+    assert shield.wall_distance((human - 0.03 * away)[None])[0] < sc.geometry.r_h + sc.config.shield.margin
+    inside = wall + (0.5 * sc.grid.resolution + sc.geometry.r_h + 0.01) * away
+    for velocity, expected, at in ((0.4 * along - 0.06 * away, False, human), (0.4 * along - 0.2 * away, True, human),
+                                   (0.4 * along - 0.04 * away, True, inside)):
         body = np.array([c * velocity[0] + s * velocity[1], -s * velocity[0] + c * velocity[1]])
-        assert shield.trips(human, pose, body) is expected
+        assert shield.trips(at, pose, body) is expected
 
 
 def test_a_plan_whose_rope_crosses_a_wall_is_cut_where_it_does():

@@ -7,6 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from guide_env.controller import ControllerStepper
 from mpc_checks import scene
 from mpc_baseline.controller import MPCController, Mode
 
@@ -41,11 +42,12 @@ def side_door_episode():
     rope follow it without a stop. Per step: the mode, the person's state, the tension."""
     env = gym.make("GuideDog-v0", scenario="side_door_0.9_1.0")
     c = MPCController()
+    stepper = ControllerStepper.for_env(c, env)  # as evaluate.py runs it: the UKF gets the identified law
     obs, info = env.reset(seed=0)
-    c.reset(info["scenario"])
+    stepper.reset(info["scenario"])
     modes, walking, tension = [], [], []
     while True:
-        obs, _, terminated, truncated, step_info = env.step(c.act(obs))
+        obs, _, terminated, truncated, step_info = env.step(stepper.act(obs))
         modes.append(c.mode)
         walking.append(env.unwrapped.human.q)
         tension.append(step_info["tension"])
