@@ -103,6 +103,16 @@ class OccupancyGrid:
     def _boundary_tree(self) -> cKDTree:
         return cKDTree(self.boundary_points)
 
+    def wall_distance(self, xy: np.ndarray) -> np.ndarray:
+        """Distance (m) from points (n, 2) to the nearest boundary cell's centre less half a cell
+        (its edge, within 1 cm off the cell's axes): continuous, where `clearance` steps by a
+        cell; inf on a map with no walls."""
+        xy = np.asarray(xy, float)
+        if not len(self.boundary_points):
+            return np.full(len(xy), np.inf)
+        d, _ = self._boundary_tree.query(xy)
+        return np.maximum(d - 0.5 * self.resolution, 0.0)
+
     def nearest_obstacles(self, xy: np.ndarray, k: int, pad_distance: float = 100.0) -> np.ndarray:
         """The k boundary points nearest to xy, shape (k, 2), padded far away if fewer exist."""
         n = len(self.boundary_points)

@@ -6,8 +6,8 @@ estimated track over the shield's horizon enters the wall margin while nearing t
 ``approach``: a track along a wall, as in a 1.0 m corridor, only wobbles by the estimate's
 noise), or the track reaches the wall itself, the controller drops the force (the transition
 rule's jerk stops them at their next step) and the safe stop begins. The distance to the wall
-is continuous, to the nearest wall cell: the grid's per-cell clearance steps by 5 cm, more than
-the margin.
+is continuous (`OccupancyGrid.wall_distance`): the grid's per-cell clearance steps by 5 cm,
+more than the margin.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from guide_env.maps import OccupancyGrid
 
@@ -29,8 +28,6 @@ class Shield:
     def __init__(self, grid: OccupancyGrid, r_h: float, params: ShieldParams | None = None) -> None:
         self.grid, self.r_h = grid, r_h
         self.params = params or default_mpc_config().shield
-        points = grid.boundary_points
-        self.tree = cKDTree(points) if len(points) else None
 
     def trips(self, human: np.ndarray, pose: np.ndarray, velocity: np.ndarray) -> bool:
         """The person at ``human`` with the estimated velocity ``velocity`` (robot frame, the
@@ -40,16 +37,8 @@ class Shield:
         vb = np.asarray(velocity, dtype=float)
         v = np.array([c * vb[0] - s * vb[1], s * vb[0] + c * vb[1]])
         track = human + np.linspace(0.0, self.params.horizon, 6)[:, None] * v
-        clear = self.wall_distance(track)
+        clear = self.grid.wall_distance(track)
         nearing = clear[0] - clear[-1]
         if clear.min() < self.r_h and nearing > 0:  # the track reaches the wall, however slowly
             return True
         return bool(clear.min() < self.r_h + self.params.margin and nearing >= self.params.approach)
-
-    def wall_distance(self, xy: np.ndarray) -> np.ndarray:
-        """Distance (m) from points (n, 2) to the nearest wall cell's centre less half a cell (its
-        edge, within 1 cm off the cell's axes)."""
-        if self.tree is None:
-            return np.full(len(xy), np.inf)
-        d, _ = self.tree.query(np.asarray(xy, dtype=float))
-        return np.maximum(d - 0.5 * self.grid.resolution, 0.0)

@@ -71,7 +71,7 @@ def test_shield_sees_a_person_walking_into_a_wall():
     # towards it) takes the track into the margin but does not trip it; a person drifting in at
     # 0.2 m/s does, and so does one whose track reaches the wall, however slowly
     human = wall + (0.5 * sc.grid.resolution + sc.geometry.r_h + 0.05) * away
-    assert shield.wall_distance((human - 0.03 * away)[None])[0] < sc.geometry.r_h + sc.config.shield.margin
+    assert sc.grid.wall_distance((human - 0.03 * away)[None])[0] < sc.geometry.r_h + sc.config.shield.margin
     inside = wall + (0.5 * sc.grid.resolution + sc.geometry.r_h + 0.01) * away
     for velocity, expected, at in ((0.4 * along - 0.06 * away, False, human), (0.4 * along - 0.2 * away, True, human),
                                    (0.4 * along - 0.04 * away, True, inside)):
