@@ -97,8 +97,9 @@ def force_rate_split(force: np.ndarray, stopped: np.ndarray, dt: float) -> tuple
     return rms(rate[mask]), rms(rate[~mask])
 
 
-def fewest_stops(case: str) -> int | None:
-    """The fewest stops of a route the robot and rope can follow (A*), None if it finds none."""
+def fewest_stops(case: str) -> tuple[int, bool] | None:
+    """The fewest stops of a route the robot and rope can follow (A*) and whether it needs
+    gentle pulls (the robot across the rope), None if it finds none."""
     import dataclasses
 
     from guide_env.config import load_env_config
@@ -108,7 +109,8 @@ def fewest_stops(case: str) -> int | None:
     sc = narrow_scenario(case)
     params = dataclasses.replace(env_planner_params(load_env_config()), stop_cost=CERTIFY_STOP_COST)
     try:
-        return len(plan_reference_path(sc.grid, sc.human_start, sc.goal, params).stops)
+        path = plan_reference_path(sc.grid, sc.human_start, sc.goal, params)
+        return len(path.stops), path.gentle
     except PlanningError:
         return None
 
@@ -125,7 +127,7 @@ def load_done(path: Path) -> dict[tuple[str, int], dict]:
     return done
 
 
-def summarise(rows: list[dict], case_list: list[str], certified: dict[str, int | None]) -> dict[str, dict]:
+def summarise(rows: list[dict], case_list: list[str], certified: dict[str, tuple[int, bool] | None]) -> dict[str, dict]:
     out = {}
     for case in case_list:
         mine = [r for r in rows if r["case"] == case]
@@ -140,7 +142,9 @@ def summarise(rows: list[dict], case_list: list[str], certified: dict[str, int |
                      "human_collisions": sum(r["human_collisions"] > 0 for r in mine),
                      "rope_contacts": sum(r["rope_contacts"] > 0 for r in mine)}
         if case in certified:
-            out[case]["fewest_stops"] = certified[case]
+            found = certified[case]
+            out[case]["fewest_stops"] = None if found is None else found[0]
+            out[case]["gentle"] = None if found is None else found[1]
     return out
 
 
@@ -158,7 +162,9 @@ def _cell(s: dict | None, seeds: int) -> str:
 def _certified(s: dict) -> str:
     if "fewest_stops" not in s:
         return ""
-    return f" (A*: {s['fewest_stops'] if s['fewest_stops'] is not None else 'none'})"
+    if s["fewest_stops"] is None:
+        return " (A*: none)"
+    return f" (A*: {s['fewest_stops']}{', gentle' if s.get('gentle') else ''})"
 
 
 def _suite_row(case: str, s: dict | None) -> str:
@@ -173,7 +179,8 @@ def _suite_row(case: str, s: dict | None) -> str:
 
 def tables(summary: dict[str, dict], seeds: int) -> str:
     lines = [f"MPC success rate / mean time to goal (successes), state changes and stops (planned and safe) per "
-             f"episode (A*: the fewest stops a route the robot and rope can follow needs; none: it finds none), "
+             f"episode (A*: the fewest stops a route the robot and rope can follow needs, gentle: only with "
+             f"gentle pulls, the robot across the rope; none: it finds none), "
              f"episodes with a human collision or rope contact; {seeds} population seeds from 0 (n = {seeds} per "
              "cell unless it says otherwise).", "",
              "| 90-degree bend, in -> out | " + " | ".join(f"{w}" for w in BEND_WIDTHS) + " |",

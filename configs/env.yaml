@@ -89,4 +89,9 @@ episode: {time_limit: 60.0, time_per_metre: 6.0, goal_tolerance: 0.5, end_on_rop
 reward: {progress: 1.0, force_rate: 0.5, heading_rate: 0.5, over_fmax: 0.5, state_change: 0.02,
   collision: 2.0, rope_contact: 0.01, success: 2.0, force_rate_scale: 30.0, heading_rate_scale: 0.5}
 # A* lattice: human step (m), heading quantum and bound (deg), safety margin d_s (m)
-planner: {step_length: 0.25, heading_increment_deg: 7.5, max_dtheta_deg: 30.0, safety_margin: 0.1}
+# gentle_yaw_deg: where no route with the paper's robot yaw (within 60 deg of the rope) lets the
+# chain follow, the A* tries these too, on a lattice of gentle_step_length m, the robot's body
+# circles gentle_robot_margin m from walls (the MPC's 0.035 m footprint margin + d_s / 2): a pull
+# of under F_th + 3 N may leave the robot across the rope (the MPC's human.phi_theta_gentle)
+planner: {step_length: 0.25, heading_increment_deg: 7.5, max_dtheta_deg: 30.0, safety_margin: 0.1,
+  gentle_yaw_deg: [70.0, 80.0, 90.0], gentle_step_length: 0.15, gentle_robot_margin: 0.085}

@@ -7,6 +7,7 @@ geometry:                 # shared by both stages; the robot's d_cf and body cir
   footprint_margin: 0.035 # m added to env.yaml's body_circle_radius: covers the Laikago chassis (0.58 x 0.39 m) from +-0.18 m
   r_h: 0.3                # human circle radius
   d_s: 0.1                # safety margin
+  d_s_gentle: 0.05        # the robot's on a gentle route (ReferencePath.gentle), the person keeping d_s
   r_obs: 0.025            # obstacle point radius: half the grid resolution
   rope_clearance: 0.05    # rope segment to obstacle point, besides r_obs
 human:                    # stage 1: human motion planner
@@ -20,6 +21,8 @@ human:                    # stage 1: human motion planner
   l_max: 1.6
   phi_F: 0.5235987755982988      # 30 deg per step
   phi_theta: 1.0471975511965976  # 60 deg
+  phi_theta_gentle: 1.5707963267948966  # 90 deg, on a route only gentle pulls pass (env.yaml's planner.gentle_yaw_deg) ...
+  gentle_force: 3.0       # N above F_th: ... for pulls up to F_th + this
   Q_t: [20.0, 20.0]
   Q_h: [10.0, 10.0]
   Q_F: [0.05, 0.05]

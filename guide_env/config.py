@@ -176,6 +176,11 @@ class PlannerConfig:
     heading_increment_deg: float = positive()
     max_dtheta_deg: float = positive()
     safety_margin: float = nonnegative()
+    # degrees: the robot's yaw across the rope that a gentle pull allows beyond the paper's 60
+    # (guide_env/planning.py); [] never
+    gentle_yaw_deg: list[float] = param(gt=0, le=90)
+    gentle_step_length: float = positive()  # m: the lattice step of that search
+    gentle_robot_margin: float = nonnegative()  # m the robot's body circles keep from walls there
 
 
 @dataclass

@@ -24,6 +24,17 @@ person stands. The env's path (:func:`episode_reference_path`) falls back to the
 (``robot_check=False``) where no route lets the robot and rope follow: whether they can is the
 controller's problem.
 
+Where no route with the paper's robot yaw offsets (``robot_yaw_offsets``, within its
+phi_theta = 60 degrees of the rope) lets the chain follow, the search runs again with
+``gentle_yaw_offsets`` added, on a finer lattice (``gentle_step_length``), the robot keeping
+``gentle_robot_margin`` from walls: a pull of under F_th + a few newtons may leave the robot
+standing across the rope, so that its body fits a 1.0 m corridor while the rope runs diagonally
+round the bend (a departure from the paper: the MPC's stage 1 keeps such yaws to gentle pulls,
+and both stages keep the robot half the safety margin from walls there, the person the whole).
+The finer lattice is needed because a bend into a 1.0 m corridor leaves the person a band of
+0.2 m, which a 0.25 m step overshoots. A stop does not help there: it re-aims the rope, but the
+walking person still walks along it, with the robot 1.25 m or more ahead.
+
 Controllers replan by calling :func:`replan` (the same function) with the current human pose.
 """
 
@@ -64,6 +75,7 @@ class PlannerParams:
     heuristic_weight: float = 1.5  # weighted A*: cost <= this x optimal; 1 is plain A*
     human_radius: float = 0.3  # r_h
     safety_margin: float = 0.1  # d_s
+    robot_margin: float | None = None  # m the robot's circles keep beyond their radius; None: d_s
     robot_check: bool = True  # False plans for the human alone
     rope_lengths: tuple[float, ...] = (1.2, 1.05, 1.4, 0.9, 1.6)  # l, nominal first
     robot_yaw_offsets: tuple[float, ...] = (0.0, math.radians(30.0), -math.radians(30.0),
@@ -79,14 +91,24 @@ class PlannerParams:
     max_expansions: int = 150_000  # ~15 s of search before giving up
     # m, the cost of a stop edge (two state changes: stand, walk on); None plans no stops
     stop_cost: float | None = None
+    # robot yaw offsets of a gentle pull, tried (with the others, on a lattice of
+    # gentle_step_length) only where none of robot_yaw_offsets lets the chain follow; () never
+    gentle_yaw_offsets: tuple[float, ...] = ()
+    gentle_step_length: float = 0.15
+    gentle_robot_margin: float = 0.085  # m the robot's circles keep from walls on that search
+    # the robot configuration is part of the search state, not a greedy witness: slower, but a
+    # configuration chosen early cannot close the route another would pass (stops and the
+    # gentle search, whose routes are that tight, always do this)
+    configuration_state: bool = False
 
     def __post_init__(self) -> None:
         positive = ("step_length", "heading_increment", "max_dtheta", "start_turn", "human_radius", "d_cf",
-                    "robot_circle_radius", "position_bin", "resample_spacing")
+                    "robot_circle_radius", "position_bin", "resample_spacing", "gentle_step_length")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerParams.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("theta_weight", "safety_margin", "robot_circle_offset", "rope_margin", "smooth_sigma"):
+        for name in ("theta_weight", "safety_margin", "robot_circle_offset", "rope_margin", "smooth_sigma",
+                     "gentle_robot_margin"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"PlannerParams.{name} must be >= 0, got {getattr(self, name)}")
         n = 2 * math.pi / self.heading_increment
@@ -100,14 +122,27 @@ class PlannerParams:
             raise ValueError(f"PlannerParams.heuristic must be 'geodesic' or 'euclidean', got {self.heuristic!r}")
         if not self.rope_lengths or min(self.rope_lengths) <= 0:
             raise ValueError(f"PlannerParams.rope_lengths must be non-empty and > 0, got {self.rope_lengths}")
-        if not self.robot_yaw_offsets or max(abs(y) for y in self.robot_yaw_offsets) >= math.pi / 2:
+        if not self.robot_yaw_offsets or max(abs(y) for y in self.robot_yaw_offsets) > math.pi / 2 + 1e-9:
             raise ValueError("PlannerParams.robot_yaw_offsets must be non-empty and within +-pi/2")
         if self.goal_tolerance is not None and not self.goal_tolerance > 0:
             raise ValueError(f"PlannerParams.goal_tolerance must be > 0, got {self.goal_tolerance}")
+        if self.robot_margin is not None and not self.robot_margin >= 0:
+            raise ValueError(f"PlannerParams.robot_margin must be >= 0 or None, got {self.robot_margin}")
         if self.stop_cost is not None and not self.stop_cost >= 0:
             raise ValueError(f"PlannerParams.stop_cost must be >= 0 or None, got {self.stop_cost}")
         if self.max_expansions < 1:
             raise ValueError("PlannerParams.max_expansions must be >= 1")
+
+    def gentle(self) -> PlannerParams | None:
+        """The search where gentle pulls may turn the robot across the rope: every yaw offset,
+        on the finer lattice, the robot keeping gentle_robot_margin; None if there are no gentle
+        offsets (or no robot check)."""
+        if not (self.robot_check and self.gentle_yaw_offsets):
+            return None
+        return dataclasses.replace(
+            self, robot_yaw_offsets=self.robot_yaw_offsets + self.gentle_yaw_offsets, gentle_yaw_offsets=(),
+            step_length=self.gentle_step_length, position_bin=min(self.position_bin, self.gentle_step_length / 3),
+            robot_margin=self.gentle_robot_margin, configuration_state=True)
 
     @property
     def human_clearance(self) -> float:
@@ -115,7 +150,7 @@ class PlannerParams:
 
     @property
     def robot_clearance(self) -> float:
-        return self.robot_circle_radius + self.safety_margin
+        return self.robot_circle_radius + (self.safety_margin if self.robot_margin is None else self.robot_margin)
 
     @property
     def tolerance(self) -> float:
@@ -135,7 +170,7 @@ def plan_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray
 
     Raises PlanningError if the start or goal lacks clearance, no walkable corridor connects
     them, or (with ``robot_check``) no route lets the robot and rope follow, even with stops if
-    ``stop_cost`` allows them.
+    ``stop_cost`` allows them and with gentle pulls if ``gentle_yaw_offsets`` allows them.
     """
     start = _as_vector(start, 3, "start (x, y, heading)")
     goal = _as_vector(goal, 2, "goal (x, y)")
@@ -152,8 +187,16 @@ def plan_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray
         raise PlanningError(f"goal ({goal[0]:.2f}, {goal[1]:.2f}) is unreachable from start "
                             f"({start[0]:.2f}, {start[1]:.2f}): no corridor with {need:.2f} m of "
                             "clearance connects them")
-    nodes, stops, poses = _astar(lat, start, goal, dist if params.heuristic == "geodesic" else None)
-    return _finish(lat, nodes, goal, stops, poses)
+    try:
+        nodes, stops, poses = _astar(lat, start, goal, dist if params.heuristic == "geodesic" else None)
+    except PlanningError:
+        gentle = params.gentle()
+        if gentle is None:
+            raise
+        lat = _lattice(grid, gentle)
+        nodes, stops, poses = _astar(lat, start, goal, lat.geodesic(goal) if gentle.heuristic == "geodesic" else None)
+        return _finish(lat, nodes, goal, stops, poses, gentle=True)
+    return _finish(lat, nodes, goal, stops, poses, gentle=False)
 
 
 def env_planner_params(cfg) -> PlannerParams:
@@ -165,6 +208,8 @@ def env_planner_params(cfg) -> PlannerParams:
         max_dtheta=math.radians(p.max_dtheta_deg), human_radius=cfg.human.radius,
         safety_margin=p.safety_margin, d_cf=r.d_cf, robot_circle_radius=r.body_circle_radius,
         robot_circle_offset=r.body_circle_offset,
+        gentle_yaw_offsets=tuple(s * math.radians(a) for a in p.gentle_yaw_deg for s in (1.0, -1.0)),
+        gentle_step_length=p.gentle_step_length, gentle_robot_margin=p.gentle_robot_margin,
     )
 
 
@@ -227,12 +272,13 @@ def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray,
     # The search state is the position bin and heading; with stops, the robot configuration
     # too: a stop repositions the robot, so a bin reached by walking with one configuration
     # must not close it to the other that a stop gives.
-    n_cfg = len(lat.cfg_l) if stops_allowed else 1
+    with_cfg = p.robot_check and (stops_allowed or p.configuration_state)
+    n_cfg = len(lat.cfg_l) if with_cfg else 1
     best_g: dict[int, float] = {}
     closed: set[int] = set()
 
     def state(bx: int, by: int, k: int, cfg: int) -> int:
-        return ((by * nbx + bx) * n_head + k) * n_cfg + (cfg if stops_allowed else 0)
+        return ((by * nbx + bx) * n_head + k) * n_cfg + (cfg if with_cfg else 0)
     # Node storage: position, heading index, robot configuration, parent, cost so far, and
     # whether its parent edge is a stop edge.
     xs, ys, ks, cfgs, parents, gs = [float(start[0])], [float(start[1])], [0], [0], [-1], [0.0]
@@ -329,10 +375,10 @@ def _path_ok(lat: _Lattice, xy: np.ndarray) -> bool:
 
 
 def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int],
-            poses: list[tuple[float, float, float]]) -> ReferencePath:
+            poses: list[tuple[float, float, float]], gentle: bool) -> ReferencePath:
     """Append the exact goal if it keeps the heading bound, resample, smooth where it stays safe
     (never across a stop: the person turns there on the spot); ``stops`` are node indices,
-    ``poses`` the robot's at each."""
+    ``poses`` the robot's at each; ``gentle``: the search with gentle yaw offsets planned it."""
     p, grid = lat.p, lat.grid
     xy = nodes[:, :2]
     last = goal - xy[-1]
@@ -345,7 +391,8 @@ def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int]
     out = np.vstack([out_pieces[0], *[piece[1:] for piece in out_pieces[1:]]])
     ends = np.cumsum([0.0, *[float(np.hypot(*np.diff(piece, axis=0).T).sum()) for piece in out_pieces]])
     return ReferencePath(np.column_stack([out, _headings(out, float(nodes[0, 2]))]), stops=tuple(ends[1:-1]),
-                         stop_poses=tuple(poses), robot_checked=p.robot_check)
+                         stop_poses=tuple(poses), robot_checked=p.robot_check,
+                         gentle=gentle)
 
 
 def _smooth_piece(lat: _Lattice, xy: np.ndarray) -> np.ndarray:

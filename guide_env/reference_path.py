@@ -15,12 +15,14 @@ class ReferencePath:
     """A human reference path: ``points`` (n, 3) = (x, y, heading), ``arc_length`` (n,) from 0;
     ``stops`` the arc lengths (m, ascending) where the person stands while the robot repositions,
     ``stop_poses`` the robot pose (x, y, yaw) to reposition to at each; ``robot_checked``
-    whether the A* that planned it let the robot and rope follow every step."""
+    whether the A* that planned it let the robot and rope follow every step; ``gentle`` whether
+    it let them only with gentle pulls, the robot across the rope (planning.py)."""
 
     points: np.ndarray
     stops: tuple[float, ...] = ()
     stop_poses: tuple[tuple[float, float, float], ...] = ()
     robot_checked: bool = False
+    gentle: bool = False
     arc_length: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:

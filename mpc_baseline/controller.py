@@ -158,6 +158,8 @@ class MPCController:
             q = int(round(r.walking))
             self.route.keep_near(t, r.human, r.pose)
             self.sight.path = self.route.path
+            # a gentle route: both stages plan with its wider yaw bound and the robot's margin
+            g.planner.gentle = g.stage2.mpc.gentle = self.route.path.gentle
             if self.mode in (Mode.GUIDING, Mode.SAFE_STOP) and self.route.stop_ahead():
                 # GUIDING -> PLANNED_STOP; a safe stop this near a planned one becomes it
                 self._stop(t, Mode.PLANNED_STOP)

@@ -117,10 +117,18 @@ class Guidance:
             raise PlanFailed("rejected by the map check", plan.solve_time_s)
         return plan, valid_s
 
+    @property
+    def ref_force(self) -> float:
+        """N: the pull the reference speed and the guess assume; on a gentle route one the
+        robot may give across the rope (midway between F_th and F_th + gentle_force)."""
+        if self.route.path.gentle:
+            return self.hp.F_th + 0.5 * self.hp.gentle_force
+        return self.params.ref_force
+
     def reference(self, s_h: float, alpha: float, beta: float) -> np.ndarray:
         """x^h*_k, k = 0..N: the path ahead of the person at arc s_h, at the reference speed."""
         p, hp, path = self.params, self.hp, self.route.path
-        speed = float(np.clip(alpha * p.ref_force + beta, *p.ref_speed))
+        speed = float(np.clip(alpha * self.ref_force + beta, *p.ref_speed))
         s = np.minimum(s_h + speed * hp.T * np.arange(hp.N + 1), path.length + p.goal_extension)
         return np.array([path.point_beyond(v) for v in s])
 
@@ -132,12 +140,14 @@ class Guidance:
         phi_F per step, and no faster than the robot can carry the rope's end round), the force
         ramping from F0 to ref_force below the jerk limit, the rope easing to its middle length,
         the robot leaning towards the path."""
-        hp, p, rp = self.hp, self.params, self.rp
+        hp, rp = self.hp, self.rp
         N, T, g = hp.N, hp.T, hp.geometry
         need = g.r_h + 0.5 * g.d_s
         fx, fy = fixed_point(pose[0], pose[1], pose[2], self.geometry.d_cf)
         phi, l = math.atan2(fy - human[1], fx - human[0]), math.hypot(fx - human[0], fy - human[1])
         th = phi + float(wrap_angle(pose[2] - phi))
+        ref_force = self.ref_force
+        phi_theta = hp.phi_theta_gentle if self.route.path.gentle else hp.phi_theta
         F = np.empty(N + 1)
         out = np.empty((N + 1, 3))  # phi, l, theta
         xh = np.empty((N + 1, 2))
@@ -156,8 +166,8 @@ class Guidance:
             l += float(np.clip(l_mid - l, -0.05, 0.05))
             lean = phi + self.sight.lean(phi, s_h + l)
             th += float(np.clip(wrap_angle(lean - th), -rp.omega_max * T, rp.omega_max * T))
-            th = phi + float(np.clip(th - phi, -0.95 * hp.phi_theta, 0.95 * hp.phi_theta))
-            F[k + 1] = min(p.ref_force, F[k] + 0.8 * hp.delta_F * T) if F[k] < p.ref_force else max(p.ref_force, F[k] - 0.8 * hp.delta_F * T)
+            th = phi + float(np.clip(th - phi, -0.95 * phi_theta, 0.95 * phi_theta))
+            F[k + 1] = min(ref_force, F[k] + 0.8 * hp.delta_F * T) if F[k] < ref_force else max(ref_force, F[k] - 0.8 * hp.delta_F * T)
             F[k + 1] = float(np.clip(F[k + 1], hp.F_min, hp.F_max))
             q[k + 1] = next_state(int(q[k]), F[k + 1], F[k], hp.F_th, hp.delta_F * T)
             out[k + 1] = (phi, l, th)
@@ -232,11 +242,12 @@ class PlanCheck:
         the robot through a wall it did not see, mostly late in the horizon, or into a room
         beside a corridor, the rope across the wall between. Checked on the map's clearance
         field, with half the safety margin as tolerance (the NLP keeps the full one from the
-        points it saw), the rope with half its clearance.
+        points it saw), the rope with half its clearance; the robot with half its own margin on
+        a gentle route (d_s_gentle).
         """
         g = self.geometry
-        slack = 0.5 * g.d_s
-        need_h, need_d = g.r_h + g.d_s - slack, g.r_d + g.d_s - slack
+        d_s_robot = g.d_s_gentle if path.gentle else g.d_s
+        need_h, need_d = g.r_h + g.d_s - 0.5 * g.d_s, g.r_d + d_s_robot - 0.5 * d_s_robot
         if plan.q[0] == 0:
             # a person standing inside the margin (the safe stop ends where it can): as the NLP
             # does, no closer than now; else every plan is rejected and they stand for good

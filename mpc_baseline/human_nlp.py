@@ -56,8 +56,10 @@ class StageOneNLP:
     probe: Solver
 
 
-def build_nlp(p: HumanPlannerParams) -> StageOneNLP:
-    """Stage 1's NLP for the parameters p."""
+def build_nlp(p: HumanPlannerParams, gentle: bool = False) -> StageOneNLP:
+    """Stage 1's NLP for the parameters p; ``gentle``: on a gentle route, where the bound on
+    phi - theta widens to phi_theta_gentle for pulls up to F_th + gentle_force (a smooth step
+    over the next 2 N, so that IPOPT sees no kink)."""
     N, n, g = p.N, p.n_obstacles, p.geometry
     W = ca.SX.sym("w", NV, N)
     Fm, phi, ell, th, XH, S = W[Var.F, :], W[Var.PHI, :], W[Var.L, :], W[Var.THETA, :], W[Var.XH, :], W[Var.SLACK, :]
@@ -95,6 +97,9 @@ def build_nlp(p: HumanPlannerParams) -> StageOneNLP:
         dF = Fm[k + 1] - Fm[k]
         dphi = phi[k + 1] - phi[k]
         phith = phi[k + 1] - th[k + 1]
+        if gentle:  # scaled so that the row keeps its bounds +-phi_theta
+            step = 1 / (1 + ca.exp((Fm[k + 1] - p.F_th - p.gentle_force - 1.0) / 0.25))
+            phith = phith * p.phi_theta / (p.phi_theta + (p.phi_theta_gentle - p.phi_theta) * step)
         # obstacles at step k+1
         xh = XH[:, k + 1]
         xf = xh + ell[k + 1] * ek1
@@ -138,13 +143,14 @@ def build_nlp(p: HumanPlannerParams) -> StageOneNLP:
     par = ca.vertcat(*(ca.vec(P[name]) for name in PARAMETERS))
     gexpr = ca.vertcat(*blocks)
     nlp = {"x": ca.vec(W), "f": cost, "g": gexpr, "p": par}
-    solver = ipopt_solver("human_planner", nlp, p.ipopt)
+    name = "human_planner_gentle" if gentle else "human_planner"
+    solver = ipopt_solver(name, nlp, p.ipopt)
     # a schedule without the previous plan's multipliers solves from a cold interior
     # point: IPOPT's warm-start initialisation with zero multipliers takes several times
     # the iterations of a cold start
     cold = dataclasses.replace(p.ipopt, warm_start=False)
-    cold_solver = ipopt_solver("human_planner_cold", nlp, cold) if p.ipopt.warm_start else solver
+    cold_solver = ipopt_solver(f"{name}_cold", nlp, cold) if p.ipopt.warm_start else solver
     # the second schedule of a call: fewer iterations, so that one call stays bounded
     probe = dataclasses.replace(cold, max_iter=min(p.probe_max_iter, p.ipopt.max_iter))
     return StageOneNLP(ca.Function("g", [ca.vec(W), par], [gexpr]), solver, cold_solver,
-                       ipopt_solver("human_planner_probe", nlp, probe))
+                       ipopt_solver(f"{name}_probe", nlp, probe))

@@ -66,7 +66,7 @@ import numpy as np
 
 from guide_env.geometry import nearest_branch, point_segment_distance
 
-from .human_nlp import HUMAN, NG, NOBS, NV, PARAMETERS, ROBOT, ROPE, Row, Var, build_nlp
+from .human_nlp import HUMAN, NG, NOBS, NV, PARAMETERS, ROBOT, ROPE, Row, StageOneNLP, Var, build_nlp
 from .human_plan import Attempts, HumanPlan, ScheduleSolution, Start, WarmStart, shift_rows
 from .params import HumanPlannerParams, default_mpc_config
 from .robot_mpc import body_circles, finite_array, inflate, select_obstacles
@@ -88,11 +88,23 @@ class HumanMotionPlanner:
         self.params = p = params or default_mpc_config().human
         g = p.geometry
         self._r_h = inflate(g.d_s + g.r_h + g.r_obs, p.obstacle_spacing)
-        self._r_d = inflate(g.d_s + g.r_d + g.r_obs, p.obstacle_spacing)
+        self._r_d_by_route = {gentle: inflate(d_s + g.r_d + g.r_obs, p.obstacle_spacing)
+                              for gentle, d_s in ((False, g.d_s), (True, g.d_s_gentle))}
         self._r_rope = inflate(g.rope_clearance + g.r_obs, p.obstacle_spacing)
-        self._nlp = build_nlp(p)
+        self._nlps = {False: build_nlp(p)}
+        self.gentle = False  # plan for a gentle route (the NLP with the wider yaw bound, built on first use)
         self._prev: WarmStart | None = None
         self._stop_next = 0  # the stop schedule the next call tries first
+
+    @property
+    def _r_d(self) -> float:
+        return self._r_d_by_route[self.gentle]
+
+    @property
+    def _nlp(self) -> StageOneNLP:
+        if self.gentle not in self._nlps:
+            self._nlps[self.gentle] = build_nlp(self.params, gentle=self.gentle)
+        return self._nlps[self.gentle]
 
     @property
     def warm(self) -> bool:

@@ -38,6 +38,7 @@ class RobotGeometry:
     footprint_margin: float
     r_h: float  # human circle radius (m)
     d_s: float  # safety margin (m)
+    d_s_gentle: float  # the robot's safety margin on a gentle route (m; the person keeps d_s)
     r_obs: float  # obstacle point radius: half the grid resolution (m)
     rope_clearance: float  # rope segment to obstacle point, besides r_obs (m)
 
@@ -84,6 +85,11 @@ class HumanPlannerParams:
     l_max: float
     phi_F: float  # max force direction change per step
     phi_theta: float  # max angle between force and yaw
+    # on a gentle route (the A* needed the robot across the rope: ReferencePath.gentle), the
+    # bound widens to phi_theta_gentle for pulls up to F_th + gentle_force, narrowing back to
+    # phi_theta over the next 2 N (a departure from the paper)
+    phi_theta_gentle: float
+    gentle_force: float
     K: float  # rope stiffness (N/m)
     Q_t: tuple[float, float]  # terminal weight (diagonal)
     Q_h: tuple[float, float]  # path tracking weight (diagonal)

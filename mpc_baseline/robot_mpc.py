@@ -113,7 +113,9 @@ class RobotMPC:
         self.params = p = params or default_mpc_config().robot
         M, n = p.M, p.n_obstacles
         g = p.geometry
-        self._radius = inflate(g.d_s + g.r_d + g.r_obs, p.obstacle_spacing)
+        self._radius_by_route = {gentle: inflate(d_s + g.r_d + g.r_obs, p.obstacle_spacing)
+                                 for gentle, d_s in ((False, g.d_s), (True, g.d_s_gentle))}
+        self.gentle = False  # on a gentle route the robot keeps d_s_gentle
 
         U = ca.SX.sym("u", 3, M)
         X = ca.SX.sym("x", 3, M)  # states 1..M (multiple shooting)
@@ -186,7 +188,7 @@ class RobotMPC:
         obs, mask = select_obstacles(obstacles, anchors, p.n_obstacles, p.obstacle_spacing)
         circles_now = body_circles(x0[:2], x0[2], p.geometry)
         d0 = np.linalg.norm(obs[None, :, :] - circles_now[:, None, :], axis=2).min(0)
-        r_req = np.where(mask, np.maximum(np.minimum(self._radius, d0), 0.0), 0.0)
+        r_req = np.where(mask, np.maximum(np.minimum(self._radius_by_route[self.gentle], d0), 0.0), 0.0)
         # the smooth min lies below the true one: where several points are relaxed to their
         # current distance, standing still would violate softmin >= 0; each circle's bound is
         # then its current smooth min (no closer than now in that measure either), and the

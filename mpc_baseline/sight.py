@@ -56,10 +56,12 @@ class SightPose:
         return None
 
     def lean(self, phi: float, s: float) -> float:
-        """Robot yaw offset from the rope angle phi towards the path's heading beyond arc s."""
+        """Robot yaw offset from the rope angle phi towards the path's heading beyond arc s
+        (within phi_theta, or phi_theta_gentle on a gentle route)."""
         a, b = self.path.point_beyond(s), self.path.point_beyond(s + 0.3)
         along = math.atan2(b[1] - a[1], b[0] - a[0])
-        return float(np.clip(wrap_angle(along - phi), -self.planner.phi_theta, self.planner.phi_theta))
+        bound = self.planner.phi_theta_gentle if self.path.gentle else self.planner.phi_theta
+        return float(np.clip(wrap_angle(along - phi), -bound, bound))
 
     def pose(self, human: np.ndarray, s_h: float) -> np.ndarray | None:
         """Robot pose (x, y, yaw) for a straight pull of the person at ``human`` (arc s_h): the

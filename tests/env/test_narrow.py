@@ -58,12 +58,13 @@ def test_a_bad_suite_name_says_what_is_wrong(name, match):
 
 
 def test_the_env_resets_where_the_robot_cannot_follow_and_the_path_is_the_persons():
-    """bend_1.2_1.0: no route lets the robot and rope follow (the GuideEnv.reset of the U-shaped
-    office once raised PlanningError for that); the env's path is then the person's."""
-    sc = narrow_scenario("bend_1.2_1.0")
+    """bend_0.9_1.2: no route lets the robot and rope follow, gentle pulls or not (the
+    GuideEnv.reset of the U-shaped office once raised PlanningError for that); the env's path is
+    then the person's."""
+    sc = narrow_scenario("bend_0.9_1.2")
     with pytest.raises(PlanningError, match="too tight for the robot and rope"):
         plan_reference_path(sc.grid, sc.human_start, sc.goal, PARAMS)
-    env = gym.make("GuideDog-v0", scenario="bend_1.2_1.0")
+    env = gym.make("GuideDog-v0", scenario="bend_0.9_1.2")
     try:
         _, info = env.reset(seed=0)
         person = plan_reference_path(sc.grid, sc.human_start, sc.goal, PERSON)
@@ -108,3 +109,24 @@ def test_a_route_the_chain_passes_takes_no_stop():
 def test_stop_cost_must_be_nonnegative():
     with pytest.raises(ValueError, match="stop_cost must be >= 0 or None"):
         dataclasses.replace(PARAMS, stop_cost=-1.0)
+
+
+def test_a_bend_into_a_one_metre_corridor_passes_only_with_gentle_pulls():
+    """The person's band in the 1.0 m corridor is 0.2 m wide; with the robot within the paper's
+    60 degrees of the rope, its body is in a wall wherever the person turns (the A* finds no
+    route, stops or not: a stop re-aims the rope but the person still walks along it)."""
+    sc = narrow_scenario("bend_1.2_1.0")
+    paper = dataclasses.replace(PARAMS, gentle_yaw_offsets=(), stop_cost=2.0)
+    with pytest.raises(PlanningError, match="bend too tight for the robot"):
+        plan_reference_path(sc.grid, sc.human_start, sc.goal, paper)
+    path = plan_reference_path(sc.grid, sc.human_start, sc.goal, PARAMS)
+    assert path.robot_checked and path.gentle and path.stops == ()
+    assert np.linalg.norm(path.points[-1, :2] - sc.goal) < 0.3
+
+
+def test_a_route_the_paper_yaw_passes_is_not_gentle():
+    sc = narrow_scenario("bend_1.5_1.5")
+    path = plan_reference_path(sc.grid, sc.human_start, sc.goal, PARAMS)
+    assert path.robot_checked and not path.gentle
+    assert len(path.points) == len(plan_reference_path(sc.grid, sc.human_start, sc.goal,
+                                                       dataclasses.replace(PARAMS, gentle_yaw_offsets=())).points)

@@ -204,3 +204,20 @@ def test_robot_reference_interpolates_plan(planner):
     assert r.shape == (11, 3)
     np.testing.assert_allclose(r[0], [*plan.xd[0], plan.theta[0]])
     np.testing.assert_allclose(r[4], [*plan.xd[1], plan.theta[1]])  # 0.2 s = one planner step
+
+
+@pytest.mark.parametrize("gentle", [False, True])
+def test_a_gentle_route_lets_only_gentle_pulls_turn_the_robot_across_the_rope(gentle):
+    """The yaw-to-rope row of step 1 at 80 degrees: within the bound for a pull of F_th + 1 N on
+    a gentle route only, and outside it for F_th + 8 N on either."""
+    from mpc_baseline.human_nlp import NV, PARAMETERS, Row, Var, build_nlp
+
+    nlp = build_nlp(P, gentle=gentle)
+    n_par = {"xh0": 2, "s0": 4, "q": P.N, "ab": 2, "ref": 2 * P.N, "target": 2,
+             "obs": 6 * P.n_obstacles, "r_req": 3 * P.n_obstacles}
+    par = np.zeros(sum(n_par[name] for name in PARAMETERS))
+    for F, inside in ((P.F_th + 1.0, gentle), (P.F_th + 8.0, False)):
+        w = np.zeros((P.N, NV))
+        w[:, Var.F], w[:, Var.L], w[:, Var.THETA] = F, 1.2, -np.radians(80.0)
+        row = float(np.asarray(nlp.g(w.ravel(), par)).ravel()[Row.PHI_THETA])
+        assert (abs(row) <= P.phi_theta) == inside, (F, row)
