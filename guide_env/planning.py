@@ -53,6 +53,8 @@ from guide_env.lattice import _Expansion, _Frame, _Lattice, _lattice, _successor
 from guide_env.maps import OccupancyGrid
 from guide_env.reference_path import ReferencePath
 
+_KEEP_RAW = 0.6  # m round a vertex that smoothing makes unsafe where the path stays as searched
+_GENTLE_SMOOTH = 1.0  # m of arc: the Gaussian that irons a gentle route's zig-zags out
 _GEODESIC_OVERESTIMATE = 1.03  # bound on how much the distance graph overestimates (see lattice._grid_distance)
 
 
@@ -359,8 +361,14 @@ def _path_ok(lat: _Lattice, xy: np.ndarray) -> bool:
     p, grid = lat.p, lat.grid
     if (grid.clearance(_resample(xy, 0.5 * lat.res)) < p.human_clearance).any():
         return False
+    return bool(_robot_ok(lat, xy).all())
+
+
+def _robot_ok(lat: _Lattice, xy: np.ndarray) -> np.ndarray:
+    """Per vertex: some robot configuration keeps the robot's circles and the rope clear."""
+    p, grid = lat.p, lat.grid
     if not p.robot_check:
-        return True
+        return np.ones(len(xy), dtype=bool)
     th = _headings(xy, 0.0)[:, None]  # (n, 1)
     e = np.stack([np.cos(th), np.sin(th)], axis=-1)  # (n, 1, 2)
     yaw = th + lat.cfg_yaw
@@ -371,7 +379,7 @@ def _path_ok(lat: _Lattice, xy: np.ndarray) -> bool:
     t = np.linspace(0.0, 1.0, int(math.ceil(lat.cfg_l.max() / (0.5 * lat.res))) + 1)[:, None]
     rope = xy[:, None, None, :] + t * (l * e)[:, :, None, :]  # (n, C, T, 2)
     ok &= (grid.clearance(rope) >= max(p.rope_margin, 1e-9)).all(axis=-1)
-    return bool(ok.any(axis=1).all())
+    return ok.any(axis=1)
 
 
 def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int],
@@ -387,7 +395,7 @@ def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int]
         if turn <= p.max_dtheta + 1e-9 and grid.segment_is_free(xy[-1], goal, margin=p.human_clearance):
             xy = np.vstack([xy, goal])
     bounds = [0, *stops, len(xy) - 1]  # each stop node ends one piece and starts the next
-    out_pieces = [_smooth_piece(lat, xy[a:b + 1]) for a, b in zip(bounds[:-1], bounds[1:])]
+    out_pieces = [_smooth_piece(lat, xy[a:b + 1], gentle) for a, b in zip(bounds[:-1], bounds[1:])]
     out = np.vstack([out_pieces[0], *[piece[1:] for piece in out_pieces[1:]]])
     ends = np.cumsum([0.0, *[float(np.hypot(*np.diff(piece, axis=0).T).sum()) for piece in out_pieces]])
     return ReferencePath(np.column_stack([out, _headings(out, float(nodes[0, 2]))]), stops=tuple(ends[1:-1]),
@@ -395,14 +403,25 @@ def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int]
                          gentle=gentle)
 
 
-def _smooth_piece(lat: _Lattice, xy: np.ndarray) -> np.ndarray:
-    """One stretch between stops resampled, and smoothed where that stays safe."""
+def _smooth_piece(lat: _Lattice, xy: np.ndarray, local: bool) -> np.ndarray:
+    """One stretch between stops resampled, and smoothed where that stays safe: the whole
+    stretch, or (``local``, on a gentle route, whose finer lattice zig-zags) where it fails, all
+    but within ``_KEEP_RAW`` m of the vertices the smoothing made unsafe."""
     p = lat.p
     out = _resample(xy, p.resample_spacing)
     if p.smooth_sigma > 0 and len(out) > 3:
-        sm = ndimage.gaussian_filter1d(out, p.smooth_sigma / p.resample_spacing, axis=0, mode="nearest")
+        sigma = p.smooth_sigma / p.resample_spacing
+        sm = ndimage.gaussian_filter1d(out, sigma, axis=0, mode="nearest")
         sm[0], sm[-1] = out[0], out[-1]
-        sm = _resample(sm, p.resample_spacing)
-        if _path_ok(lat, sm):
-            out = sm
+        if _path_ok(lat, _resample(sm, p.resample_spacing)):
+            return _resample(sm, p.resample_spacing)
+        if local:
+            sm = ndimage.gaussian_filter1d(out, _GENTLE_SMOOTH / p.resample_spacing, axis=0, mode="nearest")
+            sm[0], sm[-1] = out[0], out[-1]
+            bad = ~_robot_ok(lat, sm) | (lat.grid.clearance(sm) < p.human_clearance)
+            raw = ndimage.binary_dilation(bad, iterations=int(round(_KEEP_RAW / p.resample_spacing)))
+            w = ndimage.gaussian_filter1d(raw.astype(float), sigma, mode="nearest")[:, None]
+            blend = _resample(w * out + (1.0 - w) * sm, p.resample_spacing)
+            if _path_ok(lat, blend):
+                return blend
     return out

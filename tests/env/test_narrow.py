@@ -122,6 +122,9 @@ def test_a_bend_into_a_one_metre_corridor_passes_only_with_gentle_pulls():
     path = plan_reference_path(sc.grid, sc.human_start, sc.goal, PARAMS)
     assert path.robot_checked and path.gentle and path.stops == ()
     assert np.linalg.norm(path.points[-1, :2] - sc.goal) < 0.3
+    # smoothed away from the corner: the finer lattice's zig-zags (217 degrees of turning in
+    # all when only a whole-stretch smoothing was tried) are ironed out
+    assert np.abs(np.diff(np.unwrap(path.points[:, 2]))).sum() < np.radians(160.0)
 
 
 def test_a_route_the_paper_yaw_passes_is_not_gentle():
