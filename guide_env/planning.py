@@ -12,7 +12,8 @@ which otherwise expands every small heading wiggle that the turn cost makes near
 is one to two orders of magnitude faster (1.5 costs < 3 % of length on the built-in routes).
 
 The lattice (clearance lookups, precomputed samples, the geodesic heuristic) and the test of
-which steps the robot can follow are :mod:`guide_env.lattice`.
+which steps the robot can follow are :mod:`guide_env.lattice`; turning the nodes into the
+smoothed reference path is :mod:`guide_env.path_finish`.
 
 Where the robot and rope cannot follow a step the person can walk (a narrow bend, a door
 opening sideways off a corridor), the search may take a stop edge (``stop_cost`` set): the
@@ -46,15 +47,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
-from guide_env.geometry import body_circles_batch, wrap_float
 from guide_env.lattice import _Expansion, _Frame, _Lattice, _lattice, _successors, walkable_steps
 from guide_env.maps import OccupancyGrid
+from guide_env.path_finish import finish_path
 from guide_env.reference_path import ReferencePath
 
-_KEEP_RAW = 0.6  # m round a vertex that smoothing makes unsafe where the path stays as searched
-_GENTLE_SMOOTH = 1.0  # m of arc: the Gaussian that irons a gentle route's zig-zags out
 _GEODESIC_OVERESTIMATE = 1.03  # bound on how much the distance graph overestimates (see lattice._grid_distance)
 
 
@@ -197,8 +195,8 @@ def plan_reference_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray
             raise
         lat = _lattice(grid, gentle)
         nodes, stops, poses = _astar(lat, start, goal, lat.geodesic(goal) if gentle.heuristic == "geodesic" else None)
-        return _finish(lat, nodes, goal, stops, poses, gentle=True)
-    return _finish(lat, nodes, goal, stops, poses, gentle=False)
+        return finish_path(lat, nodes, goal, stops, poses, gentle=True)
+    return finish_path(lat, nodes, goal, stops, poses, gentle=False)
 
 
 def env_planner_params(cfg) -> PlannerParams:
@@ -335,93 +333,3 @@ def _astar(lat: _Lattice, start: np.ndarray, goal: np.ndarray,
            if heap else "every walkable route has a bend too tight for the robot and rope to follow"
            + ("" if stops_allowed else " (PlannerParams.stop_cost lets the person stop while the robot repositions)"))
     raise PlanningError(f"no reference path from ({start[0]:.2f}, {start[1]:.2f}) to ({gx:.2f}, {gy:.2f}): {why}")
-
-
-def _headings(xy: np.ndarray, fallback: float) -> np.ndarray:
-    """Direction of travel at each point: of the next segment; the last point keeps the previous."""
-    if len(xy) == 1:
-        return np.array([fallback])
-    d = np.diff(xy, axis=0)
-    th = np.arctan2(d[:, 1], d[:, 0])
-    return np.concatenate([th, th[-1:]])
-
-
-def _resample(xy: np.ndarray, spacing: float) -> np.ndarray:
-    """Uniform spacing (the nearest to ``spacing`` that divides the length), both ends kept."""
-    seg = np.hypot(*np.diff(xy, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= 0:
-        return xy[:1]
-    u = np.linspace(0.0, s[-1], max(1, int(round(s[-1] / spacing))) + 1)
-    return np.stack([np.interp(u, s, xy[:, 0]), np.interp(u, s, xy[:, 1])], axis=-1)
-
-
-def _path_ok(lat: _Lattice, xy: np.ndarray) -> bool:
-    """Human clearance along the polyline, and some feasible robot configuration at every vertex."""
-    p, grid = lat.p, lat.grid
-    if (grid.clearance(_resample(xy, 0.5 * lat.res)) < p.human_clearance).any():
-        return False
-    return bool(_robot_ok(lat, xy).all())
-
-
-def _robot_ok(lat: _Lattice, xy: np.ndarray) -> np.ndarray:
-    """Per vertex: some robot configuration keeps the robot's circles and the rope clear."""
-    p, grid = lat.p, lat.grid
-    if not p.robot_check:
-        return np.ones(len(xy), dtype=bool)
-    th = _headings(xy, 0.0)[:, None]  # (n, 1)
-    e = np.stack([np.cos(th), np.sin(th)], axis=-1)  # (n, 1, 2)
-    yaw = th + lat.cfg_yaw
-    axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)  # (n, C, 2)
-    l = lat.cfg_l[None, :, None]
-    centre = xy[:, None, :] + l * e + p.d_cf * axis
-    ok = (grid.clearance(body_circles_batch(centre, yaw, p.robot_circle_offset)) >= p.robot_clearance).all(axis=-1)
-    t = np.linspace(0.0, 1.0, int(math.ceil(lat.cfg_l.max() / (0.5 * lat.res))) + 1)[:, None]
-    rope = xy[:, None, None, :] + t * (l * e)[:, :, None, :]  # (n, C, T, 2)
-    ok &= (grid.clearance(rope) >= max(p.rope_margin, 1e-9)).all(axis=-1)
-    return ok.any(axis=1)
-
-
-def _finish(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int],
-            poses: list[tuple[float, float, float]], gentle: bool) -> ReferencePath:
-    """Append the exact goal if it keeps the heading bound, resample, smooth where it stays safe
-    (never across a stop: the person turns there on the spot); ``stops`` are node indices,
-    ``poses`` the robot's at each; ``gentle``: the search with gentle yaw offsets planned it."""
-    p, grid = lat.p, lat.grid
-    xy = nodes[:, :2]
-    last = goal - xy[-1]
-    if np.hypot(*last) > 1e-9:
-        turn = abs(wrap_float(math.atan2(last[1], last[0]) - nodes[-1, 2]))
-        if turn <= p.max_dtheta + 1e-9 and grid.segment_is_free(xy[-1], goal, margin=p.human_clearance):
-            xy = np.vstack([xy, goal])
-    bounds = [0, *stops, len(xy) - 1]  # each stop node ends one piece and starts the next
-    out_pieces = [_smooth_piece(lat, xy[a:b + 1], gentle) for a, b in zip(bounds[:-1], bounds[1:])]
-    out = np.vstack([out_pieces[0], *[piece[1:] for piece in out_pieces[1:]]])
-    ends = np.cumsum([0.0, *[float(np.hypot(*np.diff(piece, axis=0).T).sum()) for piece in out_pieces]])
-    return ReferencePath(np.column_stack([out, _headings(out, float(nodes[0, 2]))]), stops=tuple(ends[1:-1]),
-                         stop_poses=tuple(poses), robot_checked=p.robot_check,
-                         gentle=gentle)
-
-
-def _smooth_piece(lat: _Lattice, xy: np.ndarray, local: bool) -> np.ndarray:
-    """One stretch between stops resampled, and smoothed where that stays safe: the whole
-    stretch, or (``local``, on a gentle route, whose finer lattice zig-zags) where it fails, all
-    but within ``_KEEP_RAW`` m of the vertices the smoothing made unsafe."""
-    p = lat.p
-    out = _resample(xy, p.resample_spacing)
-    if p.smooth_sigma > 0 and len(out) > 3:
-        sigma = p.smooth_sigma / p.resample_spacing
-        sm = ndimage.gaussian_filter1d(out, sigma, axis=0, mode="nearest")
-        sm[0], sm[-1] = out[0], out[-1]
-        if _path_ok(lat, _resample(sm, p.resample_spacing)):
-            return _resample(sm, p.resample_spacing)
-        if local:
-            sm = ndimage.gaussian_filter1d(out, _GENTLE_SMOOTH / p.resample_spacing, axis=0, mode="nearest")
-            sm[0], sm[-1] = out[0], out[-1]
-            bad = ~_robot_ok(lat, sm) | (lat.grid.clearance(sm) < p.human_clearance)
-            raw = ndimage.binary_dilation(bad, iterations=int(round(_KEEP_RAW / p.resample_spacing)))
-            w = ndimage.gaussian_filter1d(raw.astype(float), sigma, mode="nearest")[:, None]
-            blend = _resample(w * out + (1.0 - w) * sm, p.resample_spacing)
-            if _path_ok(lat, blend):
-                return blend
-    return out
