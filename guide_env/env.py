@@ -243,7 +243,6 @@ class GuideEnv(gym.Env):
         return any(cp[2] in self._wall_ids and cp[8] <= 0.0 for cp in points)
 
     def _check_contacts(self) -> dict[str, bool]:
-        c = self.client
         robot_hit, human_hit = self._touches_wall(self.robot.body), self._touches_wall(self.human_body)
         x, y, yaw = self.robot.pose()
         gap = np.linalg.norm(body_circles(x, y, yaw, self.cfg.robot.body_circle_offset) - self.human_xy, axis=1).min()

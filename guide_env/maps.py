@@ -100,7 +100,9 @@ class OccupancyGrid:
         return self.cell_centers(ix, iy)
 
     @functools.cached_property
-    def _boundary_tree(self) -> cKDTree:
+    def boundary_tree(self) -> cKDTree:
+        """A k-d tree of `boundary_points`, built once per map (the shield, the MPC's obstacle
+        points and `nearest_obstacles` query it)."""
         return cKDTree(self.boundary_points)
 
     def wall_distance(self, xy: np.ndarray) -> np.ndarray:
@@ -110,7 +112,7 @@ class OccupancyGrid:
         xy = np.asarray(xy, float)
         if not len(self.boundary_points):
             return np.full(len(xy), np.inf)
-        d, _ = self._boundary_tree.query(xy)
+        d, _ = self.boundary_tree.query(xy)
         return np.maximum(d - 0.5 * self.resolution, 0.0)
 
     def nearest_obstacles(self, xy: np.ndarray, k: int, pad_distance: float = 100.0) -> np.ndarray:
@@ -118,7 +120,7 @@ class OccupancyGrid:
         n = len(self.boundary_points)
         out = np.tile(np.asarray(xy, float) + pad_distance, (k, 1))
         if n:
-            _, idx = self._boundary_tree.query(np.asarray(xy, float), k=min(k, n))
+            _, idx = self.boundary_tree.query(np.asarray(xy, float), k=min(k, n))
             idx = np.atleast_1d(idx)
             out[: len(idx)] = self.boundary_points[idx]
         return out

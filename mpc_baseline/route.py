@@ -11,7 +11,6 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from guide_env.geometry import fixed_point
 from guide_env.maps import OccupancyGrid
@@ -110,7 +109,7 @@ class MapPoints:
 
     def __init__(self, grid: OccupancyGrid, geometry: RobotGeometry, params: RouteParams) -> None:
         self.points = grid.boundary_points
-        self.tree = cKDTree(self.points) if len(self.points) else None
+        self.tree = grid.boundary_tree if len(self.points) else None
         self.geometry, self.params = geometry, params
 
     def near(self, centres: list[np.ndarray], radius: float) -> np.ndarray:

@@ -212,7 +212,7 @@ def test_a_gentle_route_lets_only_gentle_pulls_turn_the_robot_across_the_rope(ge
     a gentle route only, and outside it for F_th + 8 N on either."""
     from mpc_baseline.human_nlp import NV, PARAMETERS, Row, Var, build_nlp
 
-    nlp = build_nlp(P, gentle=gentle)
+    nlp = build_nlp(dataclasses.replace(P, ipopt=dataclasses.replace(P.ipopt, compiled=False)), gentle=gentle)
     n_par = {"xh0": 2, "s0": 4, "q": P.N, "ab": 2, "ref": 2 * P.N, "target": 2,
              "obs": 6 * P.n_obstacles, "r_req": 3 * P.n_obstacles}
     par = np.zeros(sum(n_par[name] for name in PARAMETERS))
