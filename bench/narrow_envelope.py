@@ -5,9 +5,9 @@ of the narrow suite, it runs the MPC on population humans and prints, as JSON an
 tables, the success rate, the mean time to goal over the successes, the state changes and the
 stops (planned and safe) per episode; the suite's table adds F_dot_rms over the planned stops'
 manoeuvres beside the rest of the route's.
-``--certify`` adds the fewest stops the robot-checked A* finds for the route (its stop edges
-at a prohibitive cost, so it stops only where it must), for the MPC's stops to be compared
-against.
+``--certify`` adds the fewest stops the robot-checked A* finds for the route (none where the
+env's own search passes; else its stop edges at a prohibitive cost, so it stops only where it
+must) and whether the route needs gentle pulls, for the MPC's stops to be compared against.
 
 Run: ``.venv/bin/python bench/narrow_envelope.py [--seeds 4] [--workers 2] [--certify]``.
 Episodes are appended to ``OUT/episodes.jsonl`` as they finish; a second run resumes (``--fresh``
@@ -99,7 +99,9 @@ def force_rate_split(force: np.ndarray, stopped: np.ndarray, dt: float) -> tuple
 
 def fewest_stops(case: str) -> tuple[int, bool] | None:
     """The fewest stops of a route the robot and rope can follow (A*) and whether it needs
-    gentle pulls (the robot across the rope), None if it finds none."""
+    gentle pulls (the robot across the rope), None if it finds none: 0 where the env's own
+    search finds a route without stops (gentle or not, as the MPC then follows it), else the
+    stops of the A* with stop edges (the paper's yaw first, then gentle pulls)."""
     import dataclasses
 
     from guide_env.config import load_env_config
@@ -107,9 +109,16 @@ def fewest_stops(case: str) -> tuple[int, bool] | None:
     from guide_env.planning import PlanningError, env_planner_params, plan_reference_path
 
     sc = narrow_scenario(case)
-    params = dataclasses.replace(env_planner_params(load_env_config()), stop_cost=CERTIFY_STOP_COST)
+    params = env_planner_params(load_env_config())
     try:
         path = plan_reference_path(sc.grid, sc.human_start, sc.goal, params)
+    except PlanningError:
+        pass
+    else:
+        return 0, path.gentle
+    try:
+        path = plan_reference_path(sc.grid, sc.human_start, sc.goal,
+                                   dataclasses.replace(params, stop_cost=CERTIFY_STOP_COST))
         return len(path.stops), path.gentle
     except PlanningError:
         return None
