@@ -27,8 +27,10 @@ def read_log(path: Path) -> list[dict]:
 
 
 def test_fcd_sim_quick_run_logs_every_tick(tmp_path):
+    """At twice real time: at ten times, the 0.3 s localization timeout is 30 ms of wall clock,
+    which a controller step on a loaded machine overran once (the run ended on the timeout)."""
     log = tmp_path / "sim.jsonl"
-    summary = run(RunConfig(robot="sim", fcd="sim", time_scale=10.0, max_time_s=3.0, log=log))
+    summary = run(RunConfig(robot="sim", fcd="sim", time_scale=2.0, max_time_s=3.0, log=log))
     header, *ticks, last = read_log(log)
     assert last == json.loads(json.dumps(summary))
     assert header["type"] == "header" and header["config"]["fcd"] == "sim"
