@@ -65,7 +65,7 @@ def _robot_ok(lat: _Lattice, xy: np.ndarray) -> np.ndarray:
 
 
 def finish_path(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[int],
-            poses: list[tuple[float, float, float]], gentle: bool) -> ReferencePath:
+                poses: list[tuple[float, float, float]], gentle: bool) -> ReferencePath:
     """Append the exact goal if it keeps the heading bound, resample, smooth where it stays safe
     (never across a stop: the person turns there on the spot); ``stops`` are node indices,
     ``poses`` the robot's at each; ``gentle``: the search with gentle yaw offsets planned it."""
@@ -81,8 +81,7 @@ def finish_path(lat: _Lattice, nodes: np.ndarray, goal: np.ndarray, stops: list[
     out = np.vstack([out_pieces[0], *[piece[1:] for piece in out_pieces[1:]]])
     ends = np.cumsum([0.0, *[float(np.hypot(*np.diff(piece, axis=0).T).sum()) for piece in out_pieces]])
     return ReferencePath(np.column_stack([out, _headings(out, float(nodes[0, 2]))]), stops=tuple(ends[1:-1]),
-                         stop_poses=tuple(poses), robot_checked=p.robot_check,
-                         gentle=gentle)
+                         stop_poses=tuple(poses), robot_checked=p.robot_check, gentle=gentle)
 
 
 def _smooth_piece(lat: _Lattice, xy: np.ndarray, local: bool) -> np.ndarray:
@@ -95,8 +94,9 @@ def _smooth_piece(lat: _Lattice, xy: np.ndarray, local: bool) -> np.ndarray:
         sigma = p.smooth_sigma / p.resample_spacing
         sm = ndimage.gaussian_filter1d(out, sigma, axis=0, mode="nearest")
         sm[0], sm[-1] = out[0], out[-1]
-        if _path_ok(lat, _resample(sm, p.resample_spacing)):
-            return _resample(sm, p.resample_spacing)
+        whole = _resample(sm, p.resample_spacing)
+        if _path_ok(lat, whole):
+            return whole
         if local:
             sm = ndimage.gaussian_filter1d(out, _GENTLE_SMOOTH / p.resample_spacing, axis=0, mode="nearest")
             sm[0], sm[-1] = out[0], out[-1]

@@ -147,7 +147,7 @@ class Guidance:
         phi, l = math.atan2(fy - human[1], fx - human[0]), math.hypot(fx - human[0], fy - human[1])
         th = phi + float(wrap_angle(pose[2] - phi))
         ref_force = self.ref_force
-        phi_theta = hp.phi_theta_gentle if self.route.path.gentle else hp.phi_theta
+        phi_theta = hp.yaw_bound(self.route.path.gentle)
         F = np.empty(N + 1)
         out = np.empty((N + 1, 3))  # phi, l, theta
         xh = np.empty((N + 1, 2))
@@ -246,7 +246,7 @@ class PlanCheck:
         a gentle route (d_s_gentle).
         """
         g = self.geometry
-        d_s_robot = g.d_s_gentle if path.gentle else g.d_s
+        d_s_robot = g.robot_margin(path.gentle)
         need_h, need_d = g.r_h + g.d_s - 0.5 * g.d_s, g.r_d + d_s_robot - 0.5 * d_s_robot
         if plan.q[0] == 0:
             # a person standing inside the margin (the safe stop ends where it can): as the NLP

@@ -88,8 +88,8 @@ class HumanMotionPlanner:
         self.params = p = params or default_mpc_config().human
         g = p.geometry
         self._r_h = inflate(g.d_s + g.r_h + g.r_obs, p.obstacle_spacing)
-        self._r_d_by_route = {gentle: inflate(d_s + g.r_d + g.r_obs, p.obstacle_spacing)
-                              for gentle, d_s in ((False, g.d_s), (True, g.d_s_gentle))}
+        self._r_d_by_route = {gentle: inflate(g.robot_margin(gentle) + g.r_d + g.r_obs, p.obstacle_spacing)
+                              for gentle in (False, True)}
         self._r_rope = inflate(g.rope_clearance + g.r_obs, p.obstacle_spacing)
         self._nlps = {False: build_nlp(p)}
         self.gentle = False  # plan for a gentle route (the NLP with the wider yaw bound, built on first use)

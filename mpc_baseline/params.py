@@ -42,6 +42,10 @@ class RobotGeometry:
     r_obs: float  # obstacle point radius: half the grid resolution (m)
     rope_clearance: float  # rope segment to obstacle point, besides r_obs (m)
 
+    def robot_margin(self, gentle: bool) -> float:
+        """The robot's safety margin from walls (m): d_s, or d_s_gentle on a gentle route."""
+        return self.d_s_gentle if gentle else self.d_s
+
     def for_robot(self, robot: RobotConfig) -> "RobotGeometry":
         """This geometry on the env's ``robot``: its fixed point and body circles, the circles
         grown by footprint_margin (rounded to the nanometre, so that 0.2 + 0.035 m is 0.235 m)."""
@@ -126,6 +130,11 @@ class HumanPlannerParams:
     w_reach: float  # per (m or rad per step)^2 beyond robot_limits: 0.1 m/s over for a step costs 1.2
     geometry: RobotGeometry  # the shared top-level section (load_mpc_config sets it)
     ipopt: IpoptOptions
+
+    def yaw_bound(self, gentle: bool) -> float:
+        """The bound on the robot's yaw off the rope (rad): phi_theta, or phi_theta_gentle on a
+        gentle route (for gentle pulls only: stage 1's NLP narrows it above them)."""
+        return self.phi_theta_gentle if gentle else self.phi_theta
 
 
 @dataclass(frozen=True)

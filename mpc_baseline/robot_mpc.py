@@ -113,8 +113,8 @@ class RobotMPC:
         self.params = p = params or default_mpc_config().robot
         M, n = p.M, p.n_obstacles
         g = p.geometry
-        self._radius_by_route = {gentle: inflate(d_s + g.r_d + g.r_obs, p.obstacle_spacing)
-                                 for gentle, d_s in ((False, g.d_s), (True, g.d_s_gentle))}
+        self._radius_by_route = {gentle: inflate(g.robot_margin(gentle) + g.r_d + g.r_obs, p.obstacle_spacing)
+                                 for gentle in (False, True)}
         self.gentle = False  # on a gentle route the robot keeps d_s_gentle
 
         U = ca.SX.sym("u", 3, M)

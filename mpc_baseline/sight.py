@@ -60,7 +60,7 @@ class SightPose:
         (within phi_theta, or phi_theta_gentle on a gentle route)."""
         a, b = self.path.point_beyond(s), self.path.point_beyond(s + 0.3)
         along = math.atan2(b[1] - a[1], b[0] - a[0])
-        bound = self.planner.phi_theta_gentle if self.path.gentle else self.planner.phi_theta
+        bound = self.planner.yaw_bound(self.path.gentle)
         return float(np.clip(wrap_angle(along - phi), -bound, bound))
 
     def pose(self, human: np.ndarray, s_h: float) -> np.ndarray | None:

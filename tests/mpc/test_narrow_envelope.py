@@ -47,11 +47,12 @@ def test_the_tables_show_each_cell_and_its_n():
              "n_state_changes": 6.0, "stops": 2.0, "planned_stops": 1.0, "human_collisions": 0.0,
              "rope_contacts": float(s == 1), "F_dot_rms": 9.0, "F_dot_rms_manoeuvre": 12.0, "F_dot_rms_rest": 8.0}
             for c in bench.cases() for s in range(2)]
-    summary = bench.summarise(rows[:-1], bench.cases(), {"u_turn": (1, True), "pillar_0.9": None})
+    summary = bench.summarise(rows[:-1], bench.cases(), {"u_turn": (1, True), "bend_1.0_1.0": None})
     text = bench.tables(summary, 2)
     assert "| from 1.0 | 0.50 / 20 s, 6.0 changes, 2.0 stops, 1 with a rope contact |" in text
     assert "| u_turn | 0.50 / 20 s | 0 / 1 | 6.0 | 1.0 planned, 2.0 in all (A*: 1, gentle) | 12.0 | 8.0 | 2 |" in text
-    assert "| pillar_0.9 | 1.00 / 20 s | 0 / 0 | 6.0 | 1.0 planned, 2.0 in all (A*: none) | 12.0 | 8.0 | 1 |" in text
+    assert "| pillar_0.9 | 1.00 / 20 s | 0 / 0 | 6.0 | 1.0 planned, 2.0 in all | 12.0 | 8.0 | 1 |" in text
+    assert "| 0.50 / 20 s, 6.0 changes, 2.0 stops (A*: none), 1 with a rope contact |" in text
     short = bench.tables(bench.summarise([r for r in rows if r["case"] != "bend_1.0_1.0" or r["seed"] == 0],
                                          bench.cases(), {}), 2)
     assert "(n = 1)" in short.split("| from 1.0 |")[1].split("\n")[0]
