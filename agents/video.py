@@ -129,7 +129,7 @@ def write_episode_video(
         stepper.reset(info["scenario"])
         scene = u.render()
         panel = ForcePanel(u.cfg.human.F_max, scene.shape[0], title=f"{controller_name}  seed {seed}  ({u.cfg.scenario})")
-        ts, fs = [u.t], [u.traction.state.tension]
+        ts, fs = [u.t], [u.traction.tension]
         bar = tqdm(total=int(round(u.time_limit / u.dt)), unit="step", desc=f"video {controller_name} {seed}",
                    disable=not progress, dynamic_ncols=True, leave=False)
         with imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=7,

@@ -25,6 +25,10 @@ robot:
   drive_gain: 1000.0
   yaw_torque_max: 40.0
   yaw_gain: 60.0
+  # kg, kg m^2: the batched world's planar base (guide_env/world.py): the URDF's 25.6 kg moves as
+  # 24.4 kg under a push (its legs swing on their joints) and turns with 1.30 kg m^2 in the stance
+  mass: 24.4
+  yaw_inertia: 1.3
   # m: the robot's one geometry (guide_env/geometry.py): the rope's fixed point d_cf behind the
   # base centre, two body circles of radius body_circle_radius at +-body_circle_offset on the body
   # axis (contact with the person); a planner's larger footprint is a margin on top of it
@@ -92,6 +96,9 @@ reward: {progress: 1.0, force_rate: 0.5, heading_rate: 0.5, over_fmax: 0.5, stat
 # gentle_yaw_deg: where no route with the paper's robot yaw (within 60 deg of the rope) lets the
 # chain follow, the A* tries these too, on a lattice of gentle_step_length m, the robot's body
 # circles gentle_robot_margin m from walls (the MPC's 0.035 m footprint margin + d_s / 2): a pull
-# of under F_th + 3 N may leave the robot across the rope (the MPC's human.phi_theta_gentle)
+# of under F_th + 3 N may leave the robot across the rope (the MPC's human.phi_theta_gentle);
+# that search gives up after gentle_max_expansions (~20 s; the largest a route needed on the narrow
+# suite and the 40 offices was 25,000)
 planner: {step_length: 0.25, heading_increment_deg: 7.5, max_dtheta_deg: 30.0, safety_margin: 0.1,
-  gentle_yaw_deg: [70.0, 80.0, 90.0], gentle_step_length: 0.15, gentle_robot_margin: 0.085}
+  gentle_yaw_deg: [70.0, 80.0, 90.0], gentle_step_length: 0.15, gentle_robot_margin: 0.085,
+  gentle_max_expansions: 40000}

@@ -4,7 +4,7 @@
 or the emulator in hardware-in-the-loop); ``SimFcd`` sets the simulator's own reel loop.
 ``HilRope`` closes the HIL loop: the simulator's true tension becomes the emulator's load-cell
 reading and the emulator's reel position becomes the simulator's string length, exchanged at
-the FCD loop rate through ``Traction.external``. In HIL the device clock moves only with those
+the FCD loop rate through ``env.traction.external`` (guide_env/world.py). In HIL the device clock moves only with those
 exchanges, so while the sim is not stepping (connect, arm, release) ``HilRope.pumping()``
 advances it in real time with the world frozen.
 """
@@ -23,7 +23,7 @@ from deploy.fcd import EmulatorError, FcdDriver, FcdEmulator, State, Telemetry
 from deploy.fcd.protocol import FORCE_SET_MAX_N
 from deploy.robots.sim import SimRobot
 from deploy.sensors import FcdReading
-from guide_env.traction import rope_tension
+from guide_env.world import rope_tension
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +55,7 @@ class HilRope:
         if traction.mode != "fcd":
             raise ValueError(f"HIL needs the env's traction 'fcd', got {traction.mode!r}")
         traction.external = self.exchange
-        traction.state.string_length = self.exchange(0.0, 0.0)
+        traction.string_length = self.exchange(0.0, 0.0)
 
     def exchange(self, tension: float, dt: float) -> float:
         with self._lock:
@@ -65,7 +65,7 @@ class HilRope:
 
     def _frozen_tension(self) -> float:
         t, rope = self.robot.env.traction, self.robot.env.cfg.rope
-        return rope_tension(self.robot.rope_distance(), 0.0, t.state.string_length, t.K, rope.L0, t.damping)
+        return rope_tension(self.robot.rope_distance(), 0.0, t.string_length, t.K, rope.L0, t.damping)
 
     @contextlib.contextmanager
     def pumping(self, period_s: float = 0.01) -> Iterator[None]:
@@ -73,10 +73,10 @@ class HilRope:
         stop = threading.Event()
 
         def pump() -> None:
-            state = self.robot.env.traction.state
+            chain = self.robot.env.traction
             while not stop.wait(period_s):
                 try:
-                    state.string_length = self.exchange(self._frozen_tension(), period_s)
+                    chain.string_length = self.exchange(self._frozen_tension(), period_s)
                 except (EmulatorError, OSError) as exc:  # the driver's timeouts then say what failed
                     log.warning("HIL pump stopped: %s", exc)
                     return
@@ -160,7 +160,7 @@ class SimFcd:
         self.state = State.ACTIVE
 
     def reading(self) -> FcdReading | None:
-        st = self.robot.env.traction.state
+        st = self.robot.env.traction
         age = self.clock() - self.robot.read_state().stamp  # the reel is read with the rest of the sim
         return FcdReading(st.measured, st.string_length, self.robot.force_command, self.state.name, "", age, self.robot.env.t)
 

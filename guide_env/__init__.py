@@ -2,4 +2,4 @@
 
 from gymnasium.envs.registration import register
 
-register(id="GuideDog-v0", entry_point="guide_env.env:GuideEnv")
+register(id="GuideDog-v0", entry_point="guide_env.env:GuideEnv", vector_entry_point="guide_env.vector_env:GuideDogVecEnv")

@@ -245,8 +245,8 @@ class SceneCamera:
         x, y, yaw = env.robot.pose()
         anchor = np.array([*fixed_point(x, y, yaw, env.cfg.robot.d_cf), env.cfg.robot.base_height + ANCHOR_ABOVE_BASE])
         hand = np.array([*np.asarray(env.human_xy, float)[:2], env.cfg.rope.hand_height])
-        state = env.traction.state
-        return rope_polyline(anchor, hand, state.string_length + env.cfg.rope.L0, taut=state.tension >= SLACK_BELOW)
+        chain = env.traction
+        return rope_polyline(anchor, hand, chain.string_length + env.cfg.rope.L0, taut=chain.tension >= SLACK_BELOW)
 
     def _paint_rope(self, rgb: np.ndarray, depth: np.ndarray, empty: np.ndarray, V: np.ndarray, P: np.ndarray) -> None:
         pts = self._rope_points()
@@ -264,7 +264,7 @@ class SceneCamera:
         sx, sy, sz = (np.interp(idx, np.arange(len(px)), a) for a in (px, py, dz))
         # The scene's eye depth at each pixel, from the depth buffer (nothing drawn: infinitely far).
         invP = np.linalg.inv(P)
-        colour = tension_color(self.env.traction.state.tension, self.f_max)
+        colour = tension_color(self.env.traction.tension, self.f_max)
         radius = ROPE_RADIUS_PX.get(self.view_name, 2.0)
         mask = np.zeros(depth.shape, bool)
         for r, c, keep in ((radius + 1.2, (colour * 0.45).astype(np.uint8), False), (radius, colour, True)):

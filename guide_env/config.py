@@ -48,6 +48,8 @@ class RobotConfig:
     drive_gain: float = positive()
     yaw_torque_max: float = positive()
     yaw_gain: float = positive()
+    mass: float = positive()  # kg, the planar base of the batched world
+    yaw_inertia: float = positive()  # kg m^2
     d_cf: float = nonnegative()
     body_circle_offset: float = nonnegative()
     body_circle_radius: float = positive()
@@ -181,6 +183,7 @@ class PlannerConfig:
     gentle_yaw_deg: list[float] = param(gt=0, le=90)
     gentle_step_length: float = positive()  # m: the lattice step of that search
     gentle_robot_margin: float = nonnegative()  # m the robot's body circles keep from walls there
+    gentle_max_expansions: int = param(ge=1)  # the A* expansions that search may take
 
 
 @dataclass

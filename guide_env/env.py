@@ -3,9 +3,13 @@
 Rates: physics ``rates.physics_hz`` (240), control/env step ``rates.control_hz`` (20), human
 decisions every ``human.step_T`` (0.2 s), FCD force loop ``fcd.loop_hz`` (80). One env step:
 
-    action -> clip, scale, rate-limit -> for each physics substep:
-        rope tension from the chain geometry; reel force loop; drive + rope force on the robot
-    -> human model on the felt force -> sensors -> UKF -> observation, reward, metrics
+    action -> clip, scale, rate-limit -> for each physics substep (guide_env/world.py):
+        rope tension from the chain geometry; reel force loop; drive + rope force on the planar base
+    -> human model on the felt force -> PyBullet posed there: wall contacts, LiDAR rays
+    -> sensors -> UKF -> observation, reward, metrics
+
+The dynamics, the person, the sensors' noise and the UKF are the batched env's code
+(guide_env/vector_env.py) with a batch of one; PyBullet gives the contacts, rays and rendering.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import numpy as np
 import pybullet as pb
 from gymnasium import spaces
 
+from guide_env import grid_sensing as G
 from guide_env import metrics as M
 from guide_env.config import EnvConfig, load_env_config
 from guide_env.controller import ActionScale, ScenarioInfo
@@ -27,24 +32,37 @@ from guide_env.geometry import (
     fixed_point,
     wrap_trig,
 )
-from guide_env.human import HumanModel, HumanParams
+from guide_env.human import HumanBatch, HumanParams
 from guide_env.maps import MapError
+from guide_env.noise import NoiseBank, step_layout
 from guide_env.observation import FLAT_KEYS, ObservationBuilder, observation_space
 from guide_env.planning import env_planner_params, episode_reference_path
+from guide_env.reference_path import ReferencePath
 from guide_env.robot import KinematicLaikago
 from guide_env.scenarios import Scenario, load_scenario
-from guide_env.sensors import Lidar, LoadCell, detect_human, localize
-from guide_env.traction import Traction, rope_forces
+from guide_env.sensors import Lidar, measure
 from guide_env.walls import build_walls
-
+from guide_env.world import TractionView, World
 
 # A human step shorter than this (0.1 m/s over a 0.2 s step) gives no heading.
 MIN_HUMAN_STEP = 0.02
 
 
-def _yaw(q: tuple[float, float, float, float]) -> float:
-    x, y, z, w = q
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+def robot_start(scenario: Scenario, path: ReferencePath, cfg: EnvConfig) -> tuple[float, float, float]:
+    """The robot's start: the scenario's, else ahead of the human on the reference path."""
+    if scenario.robot_start is not None:
+        return scenario.robot_start
+    rc = cfg.robot
+    for extra in (0.0, -0.2, 0.2, -0.3):
+        s = cfg.episode.initial_rope_length + extra
+        fx, fy = path.point_at(s)
+        ahead = np.array(path.point_at(s + 0.3)) - np.array([fx, fy])
+        yaw = math.atan2(ahead[1], ahead[0])
+        x, y = base_from_fixed_point(fx, fy, yaw, rc.d_cf)
+        circles = body_circles(x, y, yaw, rc.body_circle_offset)
+        if (scenario.grid.clearance(circles) >= rc.body_circle_radius).all():
+            return x, y, yaw
+    raise MapError(f"scenario {scenario.name}: no collision-free robot start ahead of the human; give robot_start")
 
 
 class GuideEnv(gym.Env):
@@ -69,7 +87,11 @@ class GuideEnv(gym.Env):
         self.client = pb.connect(pb.GUI if render_mode == "human" else pb.DIRECT)
         self._world_key: str | None = None
         self.scenario: Scenario | None = None
-        self.traction = Traction(self.cfg.traction, self.cfg.rope, self.cfg.fcd, self.physics_dt)
+        self.world = World(self.cfg, 1)
+        self.traction = TractionView(self.world)
+        self.human = HumanBatch(self.cfg.human, self.dt, 1)
+        self.noise = NoiseBank(1, step_layout(self.cfg, self.world.loop_reads_per_step))
+        self._one = np.arange(1)
 
     # ----------------------------------------------------------------- world
     def _build_world(self, scenario: Scenario) -> None:
@@ -84,54 +106,32 @@ class GuideEnv(gym.Env):
             pb.GEOM_CAPSULE, radius=h.radius, length=h.height - 2 * h.radius, rgbaColor=[0.9, 0.5, 0.2, 1], physicsClientId=self.client
         )
         self.human_body = pb.createMultiBody(h.mass, shape, visual, [0, 0, h.height / 2], physicsClientId=self.client)
-        pb.setCollisionFilterPair(self.robot.body, self.human_body, -1, -1, 0, physicsClientId=self.client)
+        pb.setCollisionFilterPair(self.robot.footprint, self.human_body, -1, -1, 0, physicsClientId=self.client)
         self.lidar = Lidar(self.client, self.cfg.sensors)
         self._wall_ids = set(self.walls)
+        self._grids = G.GridWorlds.from_grids([scenario.grid])
         self._world_key = scenario.name
-
-    def _place(self, scenario: Scenario) -> tuple[float, float, float]:
-        """Robot start: the scenario's, else ahead of the human on the reference path."""
-        if scenario.robot_start is not None:
-            return scenario.robot_start
-        path, rc = self.path, self.cfg.robot
-        for extra in (0.0, -0.2, 0.2, -0.3):
-            s = self.cfg.episode.initial_rope_length + extra
-            fx, fy = path.point_at(s)
-            ahead = np.array(path.point_at(s + 0.3)) - np.array([fx, fy])
-            yaw = math.atan2(ahead[1], ahead[0])
-            x, y = base_from_fixed_point(fx, fy, yaw, rc.d_cf)
-            circles = body_circles(x, y, yaw, rc.body_circle_offset)
-            if (scenario.grid.clearance(circles) >= rc.body_circle_radius).all():
-                return x, y, yaw
-        raise MapError(f"scenario {scenario.name}: no collision-free robot start ahead of the human; give robot_start")
 
     # ----------------------------------------------------------------- reset
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self.episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
-        # Separate streams: the same seed gives every controller the same human and the same map.
-        human_rng = np.random.default_rng([self.episode_seed, 1])
-        self.sensor_rng = np.random.default_rng([self.episode_seed, 2])
+        # Separate streams (guide_env/noise.py): the same seed gives every controller the same
+        # human and the same map.
+        human_rng = self.noise.reseed(self._one, np.array([self.episode_seed]))[0]
         scenario = self._resolve_scenario()
         if self._world_key != scenario.name:
             self._build_world(scenario)
         self.scenario = scenario
         hx, hy, hth = scenario.human_start
         self.path = episode_reference_path(scenario.grid, (hx, hy, hth), scenario.goal, env_planner_params(self.cfg))
-        rx, ry, ryaw = self._place(scenario)
-        self.robot.reset(rx, ry, ryaw)
-        pb.resetBasePositionAndOrientation(self.human_body, [hx, hy, self.cfg.human.height / 2], [0, 0, 0, 1], physicsClientId=self.client)
-        pb.resetBaseVelocity(self.human_body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        rx, ry, ryaw = robot_start(scenario, self.path, self.cfg)
         self.human_params = HumanParams.paper() if self.cfg.human.model == "paper" else HumanParams.sample(self.cfg.human, human_rng)
-        self.human = HumanModel(self.cfg.human, self.human_params, self.dt, human_rng)
-        self.traction.reset()
-        self.traction.hold = self.cfg.fcd.hold
-        self.load_cell = LoadCell(self.cfg.sensors, self.sensor_rng)
-        self.command = np.zeros(4)
+        self.human.reset(self._one, [self.human_params], np.array([human_rng.uniform(0, 2 * math.pi)]))
+        self.world.reset(self._one, np.array([[rx, ry, ryaw]]), np.array([[hx, hy]]))
+        self.robot.reset(rx, ry, ryaw)
+        self._place_human()
         self.t = 0.0
-        self.human_xy = np.array([hx, hy])
-        self.human_vel = np.zeros(2)
-        self._prev_rope_distance = self._rope_distance()
         self._log = {k: [] for k in ("t", "force", "track", "q", "robot", "human", "string", "command", "est_mean", "est_cov")}
         self._counters = {"human_collisions": 0, "robot_collisions": 0, "rope_contacts": 0}
         self._path_s = 0.0
@@ -141,7 +141,7 @@ class GuideEnv(gym.Env):
         info = ScenarioInfo(scenario.name, scenario.grid, np.array(scenario.goal), self.path, self.cfg, self.dt)
         self.scenario_info = info
         self.observer = ObservationBuilder(self.cfg, info, privileged=self.cfg.privileged)
-        obs = self._observe()
+        obs = self._observe(self.noise.take(self._one))
         self._record()
         # "truth" is for logging only: no controller or run loop reads it (tests/env/test_truth.py)
         truth = {"human_params": self.human_params}
@@ -161,21 +161,25 @@ class GuideEnv(gym.Env):
             raise ValueError(f"action must have shape (4,) = (vx, vy, yaw_rate, F_cmd), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()}")
-        self._apply_command(self.scale.to_command(a))
-        tension = self._simulate()
+        noise = self.noise.take(self._one)
+        self.world.apply_command(self.scale.to_command(a)[None], self.dt)
+        self.robot.command = self.command[:3]
+        tension = float(self.world.step(noise["load_cell"])[0])
+        st = self.world.state
+        self.robot.place(*st.base[0, :3], st.base[0, 3:6])
         self.t += self.dt
         # The person walks towards the pull as seen from their walked track: a gait's sway
         # moves the body, not the way they steer.
         rope_vec = self._track() - np.array(self._fixed_point())
         d = float(np.linalg.norm(rope_vec))
         rope_dir = -rope_vec / d if d > 1e-9 else np.zeros(2)
-        q_before = self.human.q
-        self.human_vel = self.human.step(tension, rope_dir)
-        pb.resetBaseVelocity(self.human_body, [*self.human_vel, 0.0], [0, 0, 0], physicsClientId=self.client)
-        self.robot.level()
+        q_before = self.human_state
+        self.world.state.human_velocity[:] = self.human.step(np.array([tension]), rope_dir[None], noise["heading"][:, 0],
+                                                             noise["hesitation"][:, 0])
+        self._place_human()
         self.robot.animate(self.dt)
         events = self._check_contacts()
-        obs = self._observe()
+        obs = self._observe(noise)
         self._record()
         terms = self._reward_terms(tension, q_before, events)
         reward = float(sum(terms.values()))
@@ -186,17 +190,10 @@ class GuideEnv(gym.Env):
             terms["success"] = self.cfg.reward.success
             reward += terms["success"]
         truncated = bool(not terminated and self.t >= self.time_limit - 1e-9)
-        info: dict[str, Any] = {"reward_terms": terms, "human_state": self.human.q, "tension": tension, "t": self.t}
+        info: dict[str, Any] = {"reward_terms": terms, "human_state": self.human_state, "tension": tension, "t": self.t}
         if terminated or truncated:
             info["metrics"] = self.episode_metrics(success)
         return self._format(obs), reward, terminated, truncated, info
-
-    def _apply_command(self, target: np.ndarray) -> None:
-        # The same rate limits for every controller: the robot and the reel cannot jump.
-        limits = np.array([*self.cfg.robot.accel_max, self.cfg.fcd.command_rate_max]) * self.dt
-        self.command = self.command + np.clip(target - self.command, -limits, limits)
-        self.robot.command = self.command[:3]
-        self.traction.command = float(self.command[3])
 
     def set_estimator_human_params(self, alpha: float, beta: float) -> None:
         """Give the UKF's walking model identified alpha, beta (a controller's ``human_params``)."""
@@ -206,35 +203,30 @@ class GuideEnv(gym.Env):
         x, y, yaw = self.robot.pose()
         return fixed_point(x, y, yaw, self.cfg.robot.d_cf)
 
-    def _rope_distance(self) -> float:
-        fx, fy = self._fixed_point()
-        return math.hypot(self.human_xy[0] - fx, self.human_xy[1] - fy)
+    @property
+    def human_xy(self) -> np.ndarray:
+        """The person's body position (m), a copy."""
+        return self.world.state.human[0].copy()
 
-    def _simulate(self) -> float:
-        """Physics substeps; only the rope, reel and drives run in Python here."""
-        c, body, d_cf = self.client, self.robot.body, self.cfg.robot.d_cf
-        hx, hy = self.human_xy
-        hvx, hvy = self.human_vel
-        dt = self.physics_dt
-        prev_d = self._prev_rope_distance
-        tension = 0.0
-        for _ in range(self.cfg.substeps):
-            pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
-            lin, ang = pb.getBaseVelocity(body, physicsClientId=c)
-            yaw = _yaw(orn)
-            fx, fy = fixed_point(pos[0], pos[1], yaw, d_cf)
-            dist = math.hypot(hx - fx, hy - fy)
-            tension = self.traction.substep(dist, (dist - prev_d) / dt, self.load_cell)
-            prev_d = dist
-            (frx, fry), _ = rope_forces((fx, fy), (hx, hy), tension)
-            torque = (fx - pos[0]) * fry - (fy - pos[1]) * frx
-            self.robot.drive(pos, yaw, lin, ang[2], (frx, fry), torque)
-            pb.stepSimulation(physicsClientId=c)
-            hx, hy = hx + hvx * dt, hy + hvy * dt
-        self._prev_rope_distance = prev_d
-        pos, _ = pb.getBasePositionAndOrientation(self.human_body, physicsClientId=c)
-        self.human_xy = np.array(pos[:2])
-        return tension
+    @property
+    def human_vel(self) -> np.ndarray:
+        """The person's body velocity (m/s), a copy."""
+        return self.world.state.human_velocity[0].copy()
+
+    @property
+    def human_state(self) -> int:
+        """The person's standing (0) / walking (1) state."""
+        return int(self.human.q[0])
+
+    @property
+    def command(self) -> np.ndarray:
+        """The rate-limited command (vx, vy, yaw_rate, F_cmd) in force, a copy."""
+        return self.world.command[0].copy()
+
+    def _place_human(self) -> None:
+        hx, hy = self.world.state.human[0]
+        pb.resetBasePositionAndOrientation(self.human_body, [hx, hy, self.cfg.human.height / 2], [0, 0, 0, 1],
+                                          physicsClientId=self.client)
 
     def _touches_wall(self, body: int) -> bool:
         # PyBullet also reports points up to its contact threshold (2 cm) apart: only a
@@ -243,30 +235,37 @@ class GuideEnv(gym.Env):
         return any(cp[2] in self._wall_ids and cp[8] <= 0.0 for cp in points)
 
     def _check_contacts(self) -> dict[str, bool]:
-        robot_hit, human_hit = self._touches_wall(self.robot.body), self._touches_wall(self.human_body)
-        x, y, yaw = self.robot.pose()
-        gap = np.linalg.norm(body_circles(x, y, yaw, self.cfg.robot.body_circle_offset) - self.human_xy, axis=1).min()
-        human_hit = human_hit or gap < self.cfg.human.radius + self.cfg.robot.body_circle_radius
-        rope = not self.scenario.grid.segment_is_free(self._fixed_point(), self.human_xy)
+        pb.performCollisionDetection(physicsClientId=self.client)
+        robot_hit, human_hit = self._touches_wall(self.robot.footprint), self._touches_wall(self.human_body)
+        pose, human = np.array([self.robot.pose()]), self.world.state.human[:1]
+        human_hit = human_hit or bool(G.robot_human_contact(pose, human, self.cfg.robot, self.cfg.human.radius)[0])
+        rope = bool(G.segments_blocked(self._grids, 0, np.array([self._fixed_point()]), human)[0])
         for key, hit in (("human_collisions", human_hit), ("robot_collisions", robot_hit), ("rope_contacts", rope)):
             self._counters[key] += int(hit)
         return {"human_collision": human_hit, "robot_collision": robot_hit, "rope_contact": rope}
 
     # ------------------------------------------------------- observation
-    def _observe(self) -> dict[str, np.ndarray]:
-        rng = self.sensor_rng
-        pose = self.robot.pose()
-        vel = self.robot.velocity()
-        detection = detect_human(pose, self.human_xy, self.scenario.grid, self.cfg.sensors, rng)
+    def measure(self, noise: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """What the robot measures now (:func:`guide_env.sensors.measure`, a batch of one), with
+        ``noise`` laid out as guide_env/noise.py's ``step_layout`` (its sensor entries)."""
+        pose = np.array([self.robot.pose()])
+        human = self.world.state.human[:1]
+        in_sight = ~G.segments_blocked(self._grids, 0, pose[:, :2], human)
+        return measure(self.cfg.sensors, pose, np.array([self.robot.velocity()]), human, in_sight,
+                       self.lidar.scan(*pose[0])[None], noise)
+
+    def _observe(self, noise: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        m = self.measure(noise)
         return self.observer.update(
-            pose_measured=localize(pose, self.cfg.sensors, rng),
-            velocity_world=vel,
-            detection=detection,
-            force_measured=self.traction.state.measured,
-            string_length=self.traction.state.string_length,
-            lidar=self.lidar.scan(*pose, rng),
+            pose_measured=tuple(m["pose"][0]),
+            velocity_world=tuple(m["velocity_world"][0]),
+            detection=tuple(m["detection"][0]) if m["detected"][0] else None,
+            force_measured=self.traction.measured,
+            string_length=self.traction.string_length,
+            lidar=m["lidar"][0],
             command=self.command,
-            truth={"human": self.human_xy, "human_velocity": self.human_vel, "walking": self.human.q, "pose": pose},
+            truth={"human": self.human_xy, "human_velocity": self.human_vel, "walking": self.human_state,
+                   "pose": self.robot.pose()},
         )
 
     def _format(self, obs: dict[str, np.ndarray]):
@@ -276,17 +275,17 @@ class GuideEnv(gym.Env):
 
     # ------------------------------------------------------ reward, metrics
     def _track(self) -> np.ndarray:
-        return self.human_xy - self.human.sway_offset
+        return self.world.state.human[0] - self.human.sway_offset[0]
 
     def _record(self) -> None:
         log = self._log
         log["t"].append(self.t)
-        log["force"].append(self.traction.state.tension)
+        log["force"].append(self.traction.tension)
         log["track"].append(self._track())
-        log["q"].append(self.human.q)
+        log["q"].append(self.human_state)
         log["robot"].append(self.robot.pose())
         log["human"].append(self.human_xy.copy())
-        log["string"].append(self.traction.state.string_length)
+        log["string"].append(self.traction.string_length)
         log["command"].append(self.command.copy())
         mean, cov = self.observer.estimate()
         log["est_mean"].append(mean)
@@ -298,14 +297,14 @@ class GuideEnv(gym.Env):
         progress = (s_new - self._path_s) / self.path.length
         self._path_s = s_new
         f_dot = (log["force"][-1] - log["force"][-2]) / self.dt
-        heading_rate = self._heading_rate() if self.human.q or q_before else 0.0
+        heading_rate = self._heading_rate() if self.human_state or q_before else 0.0
         w = self.dt / self._ref_time
         return {
             "progress": r.progress * progress,
             "force_rate": -r.force_rate * (f_dot / r.force_rate_scale) ** 2 * w,
             "heading_rate": -r.heading_rate * (heading_rate / r.heading_rate_scale) ** 2 * w,
             "over_fmax": -r.over_fmax * float(tension > self.cfg.human.F_max) * w,
-            "state_change": -r.state_change * float(self.human.q != q_before),
+            "state_change": -r.state_change * float(self.human_state != q_before),
             "collision": -r.collision * float(events["human_collision"] or events["robot_collision"]),
             "rope_contact": -r.rope_contact * float(events["rope_contact"]),
         }

@@ -1,7 +1,8 @@
 """From measurements to the observation: the UKF runs here, so the sim and the robot share it.
 
 ``ObservationBuilder.update`` takes what the robot measured this control step and returns the
-documented Dict observation (robot body frame unless the key says otherwise):
+documented Dict observation (robot body frame unless the key says otherwise); the batched env
+runs the same code for N envs at once (``ObservationBatch``):
 
 | key | shape | meaning |
 | --- | --- | --- |
@@ -27,15 +28,15 @@ world-frame keys, so an MLP policy does not learn map coordinates.
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 from gymnasium import spaces
 
+from guide_env.batched_ukf import BatchedHumanRobotUKF
 from guide_env.config import EnvConfig
 from guide_env.controller import ScenarioInfo
-from guide_env.estimation import EstimatorParams, HumanRobotUKF
-from guide_env.sensors import downsample_scan
+from guide_env.estimation import EstimatorParams
+from guide_env.path_batch import PathBatch
 
 FLAT_KEYS = (
     "human_position", "human_velocity", "human_walking", "human_detected", "force", "string_length",
@@ -64,36 +65,126 @@ def observation_space(cfg: EnvConfig) -> spaces.Dict:
     })
 
 
+def estimator_params(cfg: EnvConfig, dt: float) -> EstimatorParams:
+    """The UKF's parameters from the env config: the sensors' sigmas, the paper's person."""
+    h, s = cfg.human, cfg.sensors
+    return EstimatorParams(
+        dt=dt, d_cf=cfg.robot.d_cf, sigma_l=s.detect_sigma_range, sigma_phi=s.detect_sigma_bearing,
+        sigma_pos=s.loc_sigma_pos, sigma_yaw=s.loc_sigma_yaw, F_th=h.F_th, delta_F=h.delta_F, step_T=h.step_T,
+        # u is measured odometry, which already includes the slowdown D would model.
+        discount_walking=(1.0, 1.0, 1.0),
+    )
+
+
 def to_body(vec_world: np.ndarray, yaw: float) -> np.ndarray:
     """World-frame vectors (..., 2) in the robot frame of heading ``yaw``."""
     c, s = math.cos(yaw), math.sin(yaw)
     return np.asarray(vec_world, dtype=float) @ np.array([[c, -s], [s, c]])
 
 
+def _to_body(vec: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Per env (leading axis) world-frame vectors (k, ..., 2) in the robot frame of cos c, sin s (k,)."""
+    shape = (-1,) + (1,) * (vec.ndim - 2)
+    c, s = c.reshape(shape), s.reshape(shape)
+    return np.stack([c * vec[..., 0] + s * vec[..., 1], -s * vec[..., 0] + c * vec[..., 1]], axis=-1)
+
+
+class ObservationBatch:
+    """The UKF and the observation of N envs at once (:class:`ObservationBuilder` is N = 1).
+
+    Env i follows path ``which[i]`` of ``paths`` towards ``goals[which[i]]``. ``start`` gives
+    envs their first measurement (the UKF starts from it), ``update`` all envs their next.
+    """
+
+    def __init__(self, cfg: EnvConfig, paths: PathBatch, goals: np.ndarray, n: int, dt: float,
+                 privileged: bool = False) -> None:
+        self.cfg, self.paths, self.goals, self.n, self.privileged = cfg, paths, np.asarray(goals, float), n, privileged
+        self.ukf = BatchedHumanRobotUKF(estimator_params(cfg, dt), np.zeros((n, 5)))
+        h = cfg.episode.history
+        self.which = np.zeros(n, dtype=np.int64)
+        self.actions = np.zeros((n, h, 4))
+        self.forces = np.zeros((n, h))
+        self.path_s = np.zeros(n)
+
+    def start(self, idx: np.ndarray, which: np.ndarray, m: dict[str, np.ndarray], truth: dict | None = None
+              ) -> dict[str, np.ndarray]:
+        """Envs ``idx`` begin an episode on paths ``which`` with measurements ``m`` (theirs)."""
+        self.which[idx] = which
+        self.actions[idx] = 0.0
+        self.forces[idx] = 0.0
+        self.path_s[idx] = 0.0
+        pose, det, seen = m["pose"], m["detection"], m["detected"]
+        back = self.cfg.robot.d_cf + self.cfg.episode.initial_rope_length
+        # where the human is at start: seen by the camera, else behind the robot on the rope
+        seen_at = pose[:, :2] + det[:, :1] * np.stack([np.cos(pose[:, 2] + det[:, 1]), np.sin(pose[:, 2] + det[:, 1])], axis=1)
+        behind = pose[:, :2] - back * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], axis=1)
+        self.ukf.reset(idx, np.concatenate([np.where(seen[:, None], seen_at, behind), pose], axis=1))
+        return self._observe(idx, m, truth)
+
+    def update(self, m: dict[str, np.ndarray], truth: dict | None = None) -> dict[str, np.ndarray]:
+        """Every env's next measurements ``m``: predict, fuse, observe."""
+        self.ukf.predict(_body_velocity(m), m["force"])
+        self.ukf.update(m["detection"], m["pose"], detected=m["detected"])
+        return self._observe(np.arange(self.n), m, truth)
+
+    def _observe(self, idx: np.ndarray, m: dict[str, np.ndarray], truth: dict | None) -> dict[str, np.ndarray]:
+        pose = m["pose"]
+        if self.privileged and truth is not None:
+            human, human_vel, walking = truth["human"], truth["human_velocity"], np.asarray(truth["walking"], float)
+        else:
+            human, human_vel = self.ukf.human_position[idx], self.ukf.human_velocity[idx]
+            walking = self.ukf.walking[idx].astype(float)
+        self.actions[idx] = np.concatenate([self.actions[idx, 1:], m["command"][:, None]], axis=1)
+        self.forces[idx] = np.concatenate([self.forces[idx, 1:], m["force"][:, None]], axis=1)
+        w = self.which[idx]
+        self.path_s[idx] = self.paths.project(w, human, self.path_s[idx])
+        e = self.cfg.episode
+        # the waypoints start one spacing beyond the person's point (ReferencePath.waypoints_ahead)
+        ahead = self.paths.point_at(w, self.path_s[idx, None] + e.waypoint_spacing * np.arange(2, e.waypoints + 2))
+        origin, c, s = pose[:, :2], np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        k = len(idx)
+        obs = {
+            "human_position": _to_body(human - origin, c, s),
+            "human_velocity": _to_body(human_vel, c, s),
+            "human_walking": walking[:, None],
+            "human_detected": m["detected"][:, None].astype(float),
+            "force": m["force"][:, None],
+            "string_length": m["string_length"][:, None],
+            "robot_velocity": _body_velocity(m),
+            "lidar": m["lidar"].reshape(k, self.cfg.sensors.lidar_bins, -1).min(axis=2),
+            "waypoints": _to_body(ahead - origin[:, None], c, s),
+            "goal": _to_body(self.goals[w] - origin, c, s),
+            "action_history": self.actions[idx].copy(),
+            "force_history": self.forces[idx].copy(),
+            "robot_pose": pose.copy(),
+            "human_world": np.asarray(human, float).copy(),
+        }
+        return {key: v.astype(np.float32) for key, v in obs.items()}
+
+
+def _body_velocity(m: dict[str, np.ndarray]) -> np.ndarray:
+    """The measured world velocity (k, 3) in the measured robot frame: (vx, vy, yaw_rate)."""
+    v, yaw = m["velocity_world"], m["pose"][:, 2]
+    return np.concatenate([_to_body(v[:, :2], np.cos(yaw), np.sin(yaw)), v[:, 2:3]], axis=1)
+
+
 class ObservationBuilder:
-    """Runs the UKF on each step's measurements and assembles the observation."""
+    """Runs the UKF on each step's measurements and assembles the observation (one env)."""
 
     def __init__(self, cfg: EnvConfig, info: ScenarioInfo, privileged: bool = False) -> None:
-        self.cfg, self.info, self.privileged = cfg, info, privileged
-        h = cfg.human
-        self.est_params = EstimatorParams(
-            dt=info.dt, d_cf=cfg.robot.d_cf, sigma_l=cfg.sensors.detect_sigma_range,
-            sigma_phi=cfg.sensors.detect_sigma_bearing, sigma_pos=cfg.sensors.loc_sigma_pos,
-            sigma_yaw=cfg.sensors.loc_sigma_yaw, F_th=h.F_th, delta_F=h.delta_F, step_T=h.step_T,
-            # u is measured odometry, which already includes the slowdown D would model.
-            discount_walking=(1.0, 1.0, 1.0),
-        )
-        self.ukf: HumanRobotUKF | None = None
-        n = cfg.episode.history
-        self.actions: deque[np.ndarray] = deque([np.zeros(4)] * n, maxlen=n)
-        self.forces: deque[float] = deque([0.0] * n, maxlen=n)
-        self.path_s = 0.0
+        self.cfg, self.info = cfg, info
+        self.batch = ObservationBatch(cfg, PathBatch([info.reference_path]), np.asarray(info.goal, float)[None], 1,
+                                      info.dt, privileged)
+        self._started = False
+
+    @property
+    def ukf(self) -> BatchedHumanRobotUKF | None:
+        """The filter (a batch of one), None before the first measurement."""
+        return self.batch.ukf if self._started else None
 
     def set_human_params(self, alpha: float, beta: float) -> None:
         """Use identified alpha, beta in the UKF's walking model."""
-        self.est_params = EstimatorParams(**{**self.est_params.__dict__, "alpha": alpha, "beta": beta})
-        if self.ukf is not None:
-            self.ukf.set_human_params(alpha, beta)
+        self.batch.ukf.set_human_params(alpha, beta)
 
     def update(
         self,
@@ -106,54 +197,25 @@ class ObservationBuilder:
         command: np.ndarray,
         truth: dict | None = None,
     ) -> dict[str, np.ndarray]:
-        x, y, yaw = pose_measured
-        v_body = np.array([*to_body(np.array(velocity_world[:2]), yaw), velocity_world[2]])
-        if self.ukf is None:
-            human0 = self._first_human_guess(pose_measured, detection)
-            self.ukf = HumanRobotUKF(self.est_params, np.array([*human0, x, y, yaw]))
-        else:
-            self.ukf.predict(v_body, force_measured)
-            self.ukf.update(detection, pose_measured)
-        if self.privileged and truth is not None:
-            human, human_vel, walking = truth["human"], truth["human_velocity"], float(truth["walking"])
-        else:
-            human, human_vel, walking = self.ukf.human_position, self.ukf.human_velocity, float(self.ukf.walking)
-        self.actions.append(np.asarray(command, dtype=float).copy())
-        self.forces.append(float(force_measured))
-        path = self.info.reference_path
-        self.path_s = path.project(human, hint_s=self.path_s)
-        e = self.cfg.episode
-        ahead = path.waypoints_ahead(self.path_s + e.waypoint_spacing, e.waypoints, e.waypoint_spacing)
-        origin = np.array([x, y])
-        obs = {
-            "human_position": to_body(human - origin, yaw),
-            "human_velocity": to_body(human_vel, yaw),
-            "human_walking": [walking],
-            "human_detected": [float(detection is not None)],
-            "force": [force_measured],
-            "string_length": [string_length],
-            "robot_velocity": v_body,
-            "lidar": downsample_scan(np.asarray(lidar), self.cfg.sensors.lidar_bins),
-            "waypoints": to_body(ahead - origin, yaw),
-            "goal": to_body(np.asarray(self.info.goal) - origin, yaw),
-            "action_history": np.array(self.actions),
-            "force_history": np.array(self.forces),
-            "robot_pose": [x, y, yaw],
-            "human_world": human,
+        m = {
+            "pose": np.asarray(pose_measured, float)[None], "velocity_world": np.asarray(velocity_world, float)[None],
+            "detection": np.asarray(detection if detection is not None else (1.0, 0.0), float)[None],
+            "detected": np.array([detection is not None]), "force": np.array([float(force_measured)]),
+            "string_length": np.array([float(string_length)]), "lidar": np.asarray(lidar, float)[None],
+            "command": np.asarray(command, float)[None],
         }
-        return {k: np.asarray(v, dtype=np.float32) for k, v in obs.items()}
-
-    def _first_human_guess(self, pose: tuple[float, float, float], detection: tuple[float, float] | None) -> np.ndarray:
-        """Where the human is at start: seen by the camera, else behind the robot on the rope."""
-        x, y, yaw = pose
-        if detection is not None:
-            r, b = detection
-            return np.array([x + r * math.cos(yaw + b), y + r * math.sin(yaw + b)])
-        back = self.cfg.robot.d_cf + self.cfg.episode.initial_rope_length
-        return np.array([x - back * math.cos(yaw), y - back * math.sin(yaw)])
+        one = None if truth is None else {"human": np.asarray(truth["human"], float)[None],
+                                          "human_velocity": np.asarray(truth["human_velocity"], float)[None],
+                                          "walking": np.array([float(truth["walking"])])}
+        if self._started:
+            obs = self.batch.update(m, one)
+        else:
+            obs = self.batch.start(np.arange(1), np.zeros(1, dtype=np.int64), m, one)
+            self._started = True
+        return {key: v[0] for key, v in obs.items()}
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
         """(human position (2,), its 2x2 covariance) for plots of the UKF's 95% ellipses."""
-        if self.ukf is None:
+        if not self._started:
             return np.full(2, np.nan), np.full((2, 2), np.nan)
-        return self.ukf.human_position, self.ukf.position_cov_human
+        return self.batch.ukf.human_position[0], self.batch.ukf.position_cov_human[0]

@@ -96,6 +96,7 @@ class PlannerParams:
     gentle_yaw_offsets: tuple[float, ...] = ()
     gentle_step_length: float = 0.15
     gentle_robot_margin: float = 0.085  # m the robot's circles keep from walls on that search
+    gentle_max_expansions: int = 40_000  # its budget: with the robot configuration in the state, a failing search is long
     # the robot configuration is part of the search state, not a greedy witness: slower, but a
     # configuration chosen early cannot close the route another would pass (stops and the
     # gentle search, whose routes are that tight, always do this)
@@ -130,8 +131,8 @@ class PlannerParams:
             raise ValueError(f"PlannerParams.robot_margin must be >= 0 or None, got {self.robot_margin}")
         if self.stop_cost is not None and not self.stop_cost >= 0:
             raise ValueError(f"PlannerParams.stop_cost must be >= 0 or None, got {self.stop_cost}")
-        if self.max_expansions < 1:
-            raise ValueError("PlannerParams.max_expansions must be >= 1")
+        if self.max_expansions < 1 or self.gentle_max_expansions < 1:
+            raise ValueError("PlannerParams.max_expansions and gentle_max_expansions must be >= 1")
 
     def gentle(self) -> PlannerParams | None:
         """The search where gentle pulls may turn the robot across the rope: every yaw offset,
@@ -142,7 +143,7 @@ class PlannerParams:
         return dataclasses.replace(
             self, robot_yaw_offsets=self.robot_yaw_offsets + self.gentle_yaw_offsets, gentle_yaw_offsets=(),
             step_length=self.gentle_step_length, position_bin=min(self.position_bin, self.gentle_step_length / 3),
-            robot_margin=self.gentle_robot_margin, configuration_state=True)
+            robot_margin=self.gentle_robot_margin, configuration_state=True, max_expansions=self.gentle_max_expansions)
 
     @property
     def human_clearance(self) -> float:
@@ -210,6 +211,7 @@ def env_planner_params(cfg) -> PlannerParams:
         robot_circle_offset=r.body_circle_offset,
         gentle_yaw_offsets=tuple(s * math.radians(a) for a in p.gentle_yaw_deg for s in (1.0, -1.0)),
         gentle_step_length=p.gentle_step_length, gentle_robot_margin=p.gentle_robot_margin,
+        gentle_max_expansions=p.gentle_max_expansions,
     )
 
 

@@ -1,9 +1,9 @@
-"""The Laikago in PyBullet and its ``kinematic`` locomotion backend.
+"""The Laikago in PyBullet: what the single env shows, and where its contacts and rays are.
 
-The base tracks the commanded body velocity through a force-limited drive, so the rope can
-slow it (a 50 N pull at 0.5 m/s costs about 10% of the speed) or, beyond the drive limit, drag
-it. Gravity is off and the legs trot as animation only: the gait is not simulated, the planar
-dynamics of the base under drive and rope forces are.
+The base's planar dynamics under drive and rope are guide_env/world.py's, shared with the
+batched env: it tracks the commanded body velocity through a force-limited drive, so the rope
+can slow it (a 50 N pull at 0.5 m/s costs about 10% of the speed) or, beyond the drive limit,
+drag it. The legs trot as animation only: the gait is not simulated.
 """
 
 from __future__ import annotations
@@ -26,68 +26,52 @@ LEG_PHASE = (0.0, math.pi, math.pi, 0.0)
 
 
 class KinematicLaikago:
-    """Laikago base driven by velocity-tracking forces; call ``drive`` every physics step."""
+    """The Laikago in PyBullet, posed each control step where the batched world's base is
+    (guide_env/world.py integrates it). Its mesh only shows: what touches walls and casts
+    rays is ``footprint``, the two body circles of guide_env/geometry.py as cylinders, the
+    one chassis footprint that the grid backend's contacts use too."""
 
     def __init__(self, client: int, cfg: RobotConfig) -> None:
         self.c, self.cfg = client, cfg
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
         self.body = pb.loadURDF(URDF, [0, 0, cfg.base_height], flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client)
-        n = pb.getNumJoints(self.body, physicsClientId=client)
-        for j in range(-1, n):
-            pb.changeDynamics(self.body, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=client)
-            if j >= 0:
-                # Legs are animation: they never collide, so only the chassis meets walls.
-                pb.setCollisionFilterGroupMask(self.body, j, 0, 0, physicsClientId=client)
-        pb.setJointMotorControlArray(
-            self.body, list(range(n)), pb.VELOCITY_CONTROL, forces=[0.0] * n, physicsClientId=client
-        )
+        for j in range(-1, pb.getNumJoints(self.body, physicsClientId=client)):
+            pb.setCollisionFilterGroupMask(self.body, j, 0, 0, physicsClientId=client)
+        r, h = cfg.body_circle_radius, 0.2
+        shapes = [pb.GEOM_CYLINDER] * 2
+        # mass > 0: PyBullet finds no contacts between two static bodies, and walls are static
+        collision = pb.createCollisionShapeArray(
+            shapes, radii=[r, r], lengths=[h, h],
+            collisionFramePositions=[[cfg.body_circle_offset, 0, 0], [-cfg.body_circle_offset, 0, 0]],
+            physicsClientId=client)
+        # a body without a visual shape is drawn as its collision shapes: a speck inside the chassis instead
+        speck = pb.createVisualShape(pb.GEOM_SPHERE, radius=1e-3, rgbaColor=[0, 0, 0, 0], physicsClientId=client)
+        self.footprint = pb.createMultiBody(1.0, collision, speck, [0, 0, cfg.base_height], physicsClientId=client)
         self.command = np.zeros(3)
         self.gait_phase = 0.0
+        self._pose = (0.0, 0.0, 0.0)
+        self._velocity = (0.0, 0.0, 0.0)
 
     def reset(self, x: float, y: float, yaw: float) -> None:
-        pb.resetBasePositionAndOrientation(
-            self.body, [x, y, self.cfg.base_height], pb.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=self.c
-        )
-        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.c)
         self.command = np.zeros(3)
         self.gait_phase = 0.0
+        self.place(x, y, yaw, (0.0, 0.0, 0.0))
         self.animate(0.0)
 
+    def place(self, x: float, y: float, yaw: float, velocity: tuple[float, float, float]) -> None:
+        """Pose the body and its footprint at the world's base (x, y, yaw), moving at
+        ``velocity`` (world-frame vx, vy, yaw_rate)."""
+        self._pose, self._velocity = (x, y, yaw), tuple(velocity)
+        orn = pb.getQuaternionFromEuler([0, 0, yaw])
+        for body in (self.body, self.footprint):
+            pb.resetBasePositionAndOrientation(body, [x, y, self.cfg.base_height], orn, physicsClientId=self.c)
+
     def pose(self) -> tuple[float, float, float]:
-        pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.c)
-        return pos[0], pos[1], pb.getEulerFromQuaternion(orn)[2]
+        return self._pose
 
     def velocity(self) -> tuple[float, float, float]:
         """World-frame (vx, vy, yaw_rate)."""
-        lin, ang = pb.getBaseVelocity(self.body, physicsClientId=self.c)
-        return lin[0], lin[1], ang[2]
-
-    def drive(self, pos, orn_yaw: float, lin, ang_z: float, ext_force: tuple[float, float], ext_torque: float) -> None:
-        """Apply drive + external (rope) forces for one physics step, planar and at the centre of mass."""
-        cfg = self.cfg
-        c, s = math.cos(orn_yaw), math.sin(orn_yaw)
-        vx, vy, w = self.command
-        ex = c * vx - s * vy - lin[0]
-        ey = s * vx + c * vy - lin[1]
-        fx, fy = cfg.drive_gain * ex, cfg.drive_gain * ey
-        norm = math.hypot(fx, fy)
-        if norm > cfg.drive_force_max:
-            fx, fy = fx * cfg.drive_force_max / norm, fy * cfg.drive_force_max / norm
-        tau = min(max(cfg.yaw_gain * (w - ang_z), -cfg.yaw_torque_max), cfg.yaw_torque_max)
-        pb.applyExternalForce(
-            self.body, -1, [fx + ext_force[0], fy + ext_force[1], 0.0], pos, pb.WORLD_FRAME, physicsClientId=self.c
-        )
-        pb.applyExternalTorque(self.body, -1, [0.0, 0.0, tau + ext_torque], pb.WORLD_FRAME, physicsClientId=self.c)
-
-    def level(self) -> None:
-        """Remove the roll, pitch and height drift that wall contacts can add (once per control step)."""
-        pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.c)
-        lin, ang = pb.getBaseVelocity(self.body, physicsClientId=self.c)
-        yaw = pb.getEulerFromQuaternion(orn)[2]
-        pb.resetBasePositionAndOrientation(
-            self.body, [pos[0], pos[1], self.cfg.base_height], pb.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=self.c
-        )
-        pb.resetBaseVelocity(self.body, [lin[0], lin[1], 0.0], [0.0, 0.0, ang[2]], physicsClientId=self.c)
+        return self._velocity
 
     def animate(self, dt: float) -> None:
         """Trot the legs at a rate that grows with speed; standing still keeps the stance."""

@@ -53,8 +53,11 @@ class Route:
         except PlanningError:
             pass
         try:
-            self.path = plan_reference_path(self.grid, start, self.goal,
-                                            dataclasses.replace(self.planner, stop_cost=self.params.stop_cost))
+            # a stop route with gentle pulls may need the whole budget (142,000 expansions on
+            # bend_1.5_0.9, 118,000 on random_office:1000039)
+            stops = dataclasses.replace(self.planner, stop_cost=self.params.stop_cost,
+                                        gentle_max_expansions=self.planner.max_expansions)
+            self.path = plan_reference_path(self.grid, start, self.goal, stops)
         except PlanningError:
             self.stats["path_replan_failures"] += 1
 

@@ -21,7 +21,6 @@ import numpy as np
 from guide_env.controller import ScenarioInfo
 from guide_env.env import GuideEnv
 from guide_env.geometry import fixed_point
-from guide_env.sensors import detect_human, localize
 
 from .base import Clock, Robot, RobotError, RobotState, check_velocity
 
@@ -105,14 +104,17 @@ class SimRobot(Robot):
 
     def _sense(self) -> None:
         """This tick's readings, drawn once so every read within a tick agrees."""
-        env, cfg, rng = self.env, self.env.cfg.sensors, self._rng
+        env, rng = self.env, self._rng
+        beams = env.cfg.sensors.lidar_beams
+        m = env.measure({"localize": rng.standard_normal((1, 3)), "detect": rng.standard_normal((1, 2)),
+                         "dropout": rng.random((1, 1)), "lidar": rng.standard_normal((1, beams))})
         pose = env.robot.pose()
         vx, vy, w = env.robot.velocity()
-        x, y, yaw = localize(pose, cfg, rng)
+        x, y, yaw = (float(v) for v in m["pose"][0])
         c, s = math.cos(pose[2]), math.sin(pose[2])
         self._state = RobotState(x, y, yaw, c * vx + s * vy, -s * vx + c * vy, w, stamp=0.0)
-        self.detection = detect_human(pose, env.human_xy, env.scenario.grid, cfg, rng)
-        self.lidar = env.lidar.scan(*pose, rng)
+        self.detection = tuple(float(v) for v in m["detection"][0]) if m["detected"][0] else None
+        self.lidar = m["lidar"][0]
 
     def rope_distance(self) -> float:
         """Distance from the robot's fixed point to the human's hand (m)."""
@@ -122,10 +124,10 @@ class SimRobot(Robot):
 
     def truth(self) -> dict[str, Any]:
         """Ground truth for the log (never fed to the controller)."""
-        env, st = self.env, self.env.traction.state
+        env, st = self.env, self.env.traction
         return {
             "t": env.t, "robot": list(env.robot.pose()), "human": env.human_xy.tolist(),
-            "human_walking": int(env.human.q), "tension": st.tension, "string_length": st.string_length,
+            "human_walking": env.human_state, "tension": st.tension, "string_length": st.string_length,
         }
 
     def _check_open(self) -> None:

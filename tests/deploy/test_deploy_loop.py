@@ -96,7 +96,7 @@ def test_sensor_adapter_places_odometry_on_the_map_and_reads_the_fcd():
         assert m.velocity_world == pytest.approx((-0.5, 0.0, 0.1), abs=1e-12)
         assert m.loc_age_s == pytest.approx(0.25)
         assert m.fcd_age_s == 0.0
-        assert m.string_length == robot.env.traction.state.string_length
+        assert m.string_length == robot.env.traction.string_length
         assert len(m.lidar) == cfg.sensors.lidar_beams
     finally:
         robot.close()

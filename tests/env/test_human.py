@@ -1,4 +1,5 @@
-"""The paper's standing/walking transition, the reaction delay and felt-force filter, the stochastic population."""
+"""The paper's standing/walking transition, the reaction delay and felt-force filter, the
+stochastic population, and the noise the caller feeds the batched person (HumanBatch)."""
 
 import dataclasses
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from guide_env.config import HumanConfig, load_env_config
-from guide_env.human import SUBJECT_1, SUBJECT_2, HumanModel, HumanParams, transition
+from guide_env.human import SUBJECT_1, SUBJECT_2, HumanBatch, HumanParams, transition
 
 T, F_TH, DF = 0.2, 8.0, 15.0  # delta_F * T = 3 N per step
 
@@ -14,6 +15,30 @@ T, F_TH, DF = 0.2, 8.0, 15.0  # delta_F * T = 3 N per step
 def _human(**changes) -> HumanConfig:
     """configs/env.yaml's human section, ``changes`` made."""
     return dataclasses.replace(load_env_config().human, **changes)
+
+
+class _Person:
+    """One person as a HumanBatch of one, stepped with scalars. Its decision noise (a standard
+    normal and a uniform per step) comes from a seeded generator, as the env's person stream
+    gives it; the people here have no heading noise or hesitation, so the numbers must not
+    matter."""
+
+    def __init__(self, cfg: HumanConfig, p: HumanParams, dt: float, seed: int = 0) -> None:
+        self.batch = HumanBatch(cfg, dt, 1)
+        self.batch.reset(np.arange(1), [p], np.zeros(1))
+        self.rng = np.random.default_rng(seed)
+
+    @property
+    def q(self) -> int:
+        return int(self.batch.q[0])
+
+    @property
+    def felt(self) -> float:
+        return float(self.batch.felt[0])
+
+    def step(self, tension: float, rope_dir: np.ndarray) -> np.ndarray:
+        z, u = self.rng.standard_normal(1), self.rng.random(1)
+        return self.batch.step(np.array([tension]), np.asarray(rope_dir, dtype=float)[None], z, u)[0]
 
 
 def run(q0, forces):
@@ -56,7 +81,7 @@ def test_walking_speed_is_clamped_at_zero():
     cfg = _human()
     p = HumanParams(alpha=0.0105, beta=-0.2, step_hz=1.8, reaction_delay=0.15, heading_noise=0.0, sway=0.0,
                     hesitation_prob=0.0, hesitation_time=0.0)
-    h = HumanModel(cfg, p, 0.05, np.random.default_rng(0))
+    h = _Person(cfg, p, 0.05)
     for _ in range(40):
         v = h.step(10.0, np.array([1.0, 0.0]))
     assert h.q == 1 and np.allclose(v, 0.0)
@@ -64,7 +89,7 @@ def test_walking_speed_is_clamped_at_zero():
 
 def test_paper_human_walks_at_alpha_f_plus_beta_along_the_rope():
     p = HumanParams.paper()
-    h = HumanModel(_human(), p, 0.05, np.random.default_rng(0))
+    h = _Person(_human(), p, 0.05)
     for _ in range(40):
         v = h.step(20.0, np.array([0.0, 1.0]))
     assert v[0] == pytest.approx(0.0, abs=1e-9)
@@ -81,7 +106,7 @@ def _person(reaction_delay: float) -> HumanParams:
                        sway=0.0, hesitation_prob=0.0, hesitation_time=0.0)
 
 
-def _run(h: HumanModel, tensions: list[float]) -> tuple[list[int], list[float]]:
+def _run(h: _Person, tensions: list[float]) -> tuple[list[int], list[float]]:
     """Step ``h`` through ``tensions`` along +x; the walking state and speed after each step."""
     qs, speeds = [], []
     for f in tensions:
@@ -122,7 +147,7 @@ def test_a_tension_step_is_acted_on_only_after_the_reaction_delay(delay: float) 
     exactly reaction_delay / dt steps, then walks at alpha * 20 + beta."""
     cfg = _human(step_T=DT, felt_force_tau=0.0)
     p = _person(delay)
-    qs, speeds = _run(HumanModel(cfg, p, DT, np.random.default_rng(0)), [20.0] * 12)
+    qs, speeds = _run(_Person(cfg, p, DT), [20.0] * 12)
     n = round(delay / DT)
     assert qs == [0] * n + [1] * (12 - n)
     assert speeds[:n] == [0.0] * n
@@ -134,7 +159,7 @@ def test_a_change_of_pull_reaches_the_walking_speed_one_reaction_delay_later() -
     reaction delay (0.2 s, 4 steps), then takes alpha * 30 + beta."""
     cfg = _human(step_T=DT, felt_force_tau=0.0)
     p = _person(0.2)
-    h = HumanModel(cfg, p, DT, np.random.default_rng(0))
+    h = _Person(cfg, p, DT)
     _run(h, [20.0] * 10)
     qs, speeds = _run(h, [30.0] * 8)
     assert qs == [1] * 8
@@ -144,7 +169,7 @@ def test_a_change_of_pull_reaches_the_walking_speed_one_reaction_delay_later() -
 def test_the_person_decides_once_per_step_T() -> None:
     """With step_T = 4 control steps, a pull arriving just after a decision waits for the next one."""
     cfg = _human(step_T=4 * DT, felt_force_tau=0.0)
-    qs, _ = _run(HumanModel(cfg, _person(0.0), DT, np.random.default_rng(0)), [0.0] + [20.0] * 8)
+    qs, _ = _run(_Person(cfg, _person(0.0), DT), [0.0] + [20.0] * 8)
     assert qs == [0, 0, 0, 0, 1, 1, 1, 1, 1]
 
 
@@ -152,11 +177,11 @@ def test_felt_force_is_a_first_order_lag_of_the_tension() -> None:
     """After n steps of a 20 N step the felt force is 20 (1 - (tau / (tau + dt))^n), the implicit
     first-order filter of time constant felt_force_tau; with a fine step it is 63 % there at t = tau."""
     cfg = _human(felt_force_tau=0.1)
-    h = HumanModel(cfg, _person(0.0), DT, np.random.default_rng(0))
+    h = _Person(cfg, _person(0.0), DT)
     for n in range(1, 21):
         h.step(20.0, np.array([1.0, 0.0]))
         assert h.felt == pytest.approx(20.0 * (1.0 - (0.1 / (0.1 + DT)) ** n), rel=1e-12)
-    fine = HumanModel(cfg, _person(0.0), 0.001, np.random.default_rng(0))
+    fine = _Person(cfg, _person(0.0), 0.001)
     for _ in range(100):  # 0.1 s = tau
         fine.step(20.0, np.array([1.0, 0.0]))
     assert fine.felt == pytest.approx(20.0 * (1.0 - np.exp(-1.0)), rel=0.01)
@@ -167,7 +192,112 @@ def test_walking_speed_uses_the_filtered_force_from_reaction_delay_ago() -> None
     the felt force after step j - 2, plus beta: filtered, then delayed."""
     cfg = _human(step_T=DT, felt_force_tau=0.1)
     p = _person(0.1)
-    qs, speeds = _run(HumanModel(cfg, p, DT, np.random.default_rng(0)), [20.0] * 20)
+    qs, speeds = _run(_Person(cfg, p, DT), [20.0] * 20)
     felt_after = lambda j: 20.0 * (1.0 - (0.1 / (0.1 + DT)) ** (j + 1))  # noqa: E731
     assert qs[6:] == [1] * 14
     assert speeds[6:] == pytest.approx([p.alpha * felt_after(j - 2) + p.beta for j in range(6, 20)], rel=1e-12)
+
+
+# ------------------------------------------------------------ a batch, and the noise the caller feeds
+def test_each_person_of_a_batch_acts_after_their_own_reaction_delay() -> None:
+    """Four people of delays 0, 0.15, 0.2 and 0.4 s in one batch (one felt-force ring sized for
+    the longest), the same 20 N step: each stands exactly their own reaction_delay / dt steps."""
+    cfg = _human(step_T=DT, felt_force_tau=0.0)
+    delays = [0.0, 0.15, 0.2, 0.4]
+    h = HumanBatch(cfg, DT, 4)
+    h.reset(np.arange(4), [_person(d) for d in delays], np.zeros(4))
+    qs = []
+    for _ in range(12):
+        h.step(np.full(4, 20.0), np.tile([1.0, 0.0], (4, 1)), np.zeros(4), np.ones(4))
+        qs.append(h.q.copy())
+    qs = np.array(qs)
+    for i, d in enumerate(delays):
+        n = round(d / DT)
+        assert qs[:, i].tolist() == [0] * n + [1] * (12 - n)
+
+
+def _hesitant(prob: float) -> HumanParams:
+    return dataclasses.replace(_person(0.0), hesitation_prob=prob, hesitation_time=0.275)
+
+
+def _speeds(h: HumanBatch, tensions, uniforms, normals=None) -> list[float]:
+    """Step a batch of one along +x with the given noise; the speed after each step."""
+    normals = np.zeros(len(tensions)) if normals is None else normals
+    return [float(h.step(np.array([f]), np.array([[1.0, 0.0]]), np.array([z]), np.array([u]))[0, 0])
+            for f, u, z in zip(tensions, uniforms, normals)]
+
+
+@pytest.mark.parametrize("u, hesitates", [(0.49, True), (0.5, False), (0.99, False)])
+def test_a_person_hesitates_on_starting_when_the_uniform_is_under_hesitation_prob(u: float, hesitates: bool) -> None:
+    """hesitation_prob 0.5, hesitation_time 0.275 s: a uniform under 0.5 at the decision that starts
+    the walk keeps the person in place (walking state, zero speed) for 6 steps (t = 0 .. 0.25 s)."""
+    cfg = _human(step_T=DT, felt_force_tau=0.0)
+    p = _hesitant(0.5)
+    h = HumanBatch(cfg, DT, 1)
+    h.reset(np.arange(1), [p], np.zeros(1))
+    speeds = _speeds(h, [20.0] * 10, [u] + [0.0] * 9)  # only the starting decision reads it
+    walk = p.alpha * 20.0 + p.beta
+    assert h.q[0] == 1
+    assert speeds == pytest.approx([0.0] * 6 + [walk] * 4 if hesitates else [walk] * 10)
+
+
+def test_the_hesitation_uniform_is_read_only_when_starting_to_walk() -> None:
+    """A walking person fed uniforms of 0 never hesitates again; after a stop, the next start reads
+    its own uniform afresh."""
+    cfg = _human(step_T=DT, felt_force_tau=0.0)
+    p = _hesitant(1.0)  # every start hesitates
+    h = HumanBatch(cfg, DT, 1)
+    h.reset(np.arange(1), [p], np.zeros(1))
+    walk = p.alpha * 20.0 + p.beta
+    assert _speeds(h, [20.0] * 10, [0.0] * 10) == pytest.approx([0.0] * 6 + [walk] * 4)
+    assert _speeds(h, [0.0] * 3, [0.0] * 3) == [0.0] * 3  # the pull drops: stands
+    assert h.q[0] == 0
+    assert _speeds(h, [20.0] * 8, [0.0] * 8) == pytest.approx([0.0] * 6 + [walk] * 2)
+
+
+def test_heading_noise_is_a_wandering_offset_fed_by_the_callers_normals() -> None:
+    """heading_noise 0.1 rad, a decision every 2 steps: at each walking decision the heading offset
+    becomes 0.7 x itself + 0.1 z (z that step's normal); between decisions the normals go unread.
+    The walk keeps its speed and turns by the offset off the rope direction."""
+    cfg = _human(step_T=2 * DT, felt_force_tau=0.0)
+    p = dataclasses.replace(_person(0.0), heading_noise=0.1)
+    h = HumanBatch(cfg, DT, 1)
+    h.reset(np.arange(1), [p], np.zeros(1))
+    z = np.random.default_rng(3).standard_normal(20)
+    rope = np.array([0.6, 0.8])
+    offset, speed = 0.0, p.alpha * 20.0 + p.beta
+    for k in range(20):
+        v = h.step(np.array([20.0]), rope[None], z[k:k + 1], np.ones(1))[0]
+        if k % 2 == 0:
+            offset = 0.7 * offset + 0.1 * z[k]
+        assert np.hypot(*v) == pytest.approx(speed, rel=1e-12)
+        turned = np.arctan2(rope[0] * v[1] - rope[1] * v[0], rope @ v)
+        assert turned == pytest.approx(offset, abs=1e-12)
+    assert abs(offset) > 0.01  # it did wander
+
+
+def test_sway_is_lateral_at_half_the_step_rate_while_walking() -> None:
+    """sway 0.02 m at step_hz 2: while walking the body adds a lateral velocity whose integral,
+    the sway offset, swings +-0.02 m across the rope once a second and lags the velocity by a step;
+    standing, there is none."""
+    cfg = _human(step_T=0.01, felt_force_tau=0.0)
+    p = dataclasses.replace(_person(0.0), sway=0.02, step_hz=2.0)
+    dt = 0.01
+    h = HumanBatch(cfg, dt, 1)
+    h.reset(np.arange(1), [p], np.zeros(1))
+    down = np.array([[0.0, -1.0]])  # the rope along -y: the sway is along x
+    for _ in range(5):  # no pull: standing, no sway
+        v = h.step(np.zeros(1), down, np.zeros(1), np.ones(1))[0]
+        assert np.allclose(v, 0.0) and np.allclose(h.sway_offset, 0.0)
+    offsets, velocities = [], []
+    for _ in range(200):
+        velocities.append(h.step(np.array([20.0]), down, np.zeros(1), np.ones(1))[0])
+        offsets.append(h.sway_offset[0].copy())
+    velocities, offsets = np.array(velocities), np.array(offsets)
+    walk = p.alpha * 20.0 + p.beta
+    np.testing.assert_allclose(velocities[:, 1], -walk)  # along the rope: the walk alone
+    np.testing.assert_allclose(offsets[:, 1], 0.0, atol=1e-15)
+    np.testing.assert_allclose(offsets[1:, 0], np.cumsum(velocities[:-1, 0]) * dt, atol=1e-12)  # a step behind
+    assert offsets[0, 0] == 0.0
+    assert offsets[:, 0].max() - offsets[:, 0].min() == pytest.approx(2 * 0.02, rel=0.02)
+    assert np.sum(np.diff(np.sign(velocities[:, 0])) != 0) == 4  # two seconds, one sway cycle a second

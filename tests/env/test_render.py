@@ -66,9 +66,9 @@ def test_rope_colour_follows_the_tension(view):
     u = env.unwrapped
     f_max = u.cfg.human.F_max
     slack = env.render()
-    assert u.traction.state.tension == 0.0
+    assert u.traction.tension == 0.0
     frames = _guide(env, 30, render=True)
-    tension = u.traction.state.tension
+    tension = u.traction.tension
     taut = frames[-1]
     env.close()
     assert 5.0 < tension < f_max  # the path follower holds about 18 N
@@ -96,7 +96,7 @@ def test_render_mode_none_builds_nothing_and_rendering_adds_no_body():
     u = plain.unwrapped
     bodies = pb.getNumBodies(physicsClientId=u.client)
     assert plain.render() is None
-    assert bodies == len(u.walls) + 2 and getattr(u, "_camera", None) is None
+    assert bodies == len(u.walls) + 3 and getattr(u, "_camera", None) is None  # the robot, its footprint, the person
     plain.close()
     drawn = _env("chase")
     _guide(drawn, 5, render=True)
@@ -160,7 +160,7 @@ def test_write_episode_video_writes_the_episode_with_its_force_trace(tmp_path, e
     assert iio.immeta(path)["fps"] == pytest.approx(20 / every)
     # The panel draws the trace: it changes while the tension rises from 0.
     panel = frames[:, :, WIDTH:].astype(int)
-    assert np.abs(panel[-1] - panel[0]).mean() > 1.0
+    assert np.abs(panel[-1] - panel[0]).mean() > 0.6  # 0.1 s of trace changes it by about 0.3
     assert [p.name for p in tmp_path.iterdir()] == ["v.mp4"]  # no temporary left beside it
 
 

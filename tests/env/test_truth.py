@@ -50,7 +50,7 @@ def test_f_max_is_read_from_the_env_config_by_metric_and_planner() -> None:
     controller = MPCController()
     controller.reset(info["scenario"])
     assert controller.hp.F_max == 20.0
-    env.unwrapped.traction.state.tension = 25.0  # recorded at the next step's log; metric sees > 20 N
+    env.unwrapped.world.state.tension[0] = 25.0  # recorded at the next step's log; metric sees > 20 N
     while True:
         obs, _, terminated, truncated, step_info = env.step(np.array([0.0, 0.0, 0.0, 1.0]))
         if terminated or truncated:

@@ -62,7 +62,7 @@ def run(env, controller, seed: int, tamper=None, max_steps: int | None = None):
         assert action.shape == (4,) and np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1)
         sent = forward(env, controller, sent)
         obs, _, terminated, truncated, step_info = env.step(action)
-        q.append(env.unwrapped.human.q)
+        q.append(env.unwrapped.human_state)
         steps += 1
         if terminated or truncated:
             break

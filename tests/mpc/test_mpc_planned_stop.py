@@ -49,7 +49,7 @@ def side_door_episode():
     while True:
         obs, _, terminated, truncated, step_info = env.step(stepper.act(obs))
         modes.append(c.mode)
-        walking.append(env.unwrapped.human.q)
+        walking.append(env.unwrapped.human_state)
         tension.append(step_info["tension"])
         if terminated or truncated:
             break
