@@ -2,8 +2,10 @@
 """Env throughput against the bare physics of the same scene. Prints JSON.
 
 env_steps_per_s: GuideDog-v0 steps/s (default config, random actions, one process; resets
-timed separately as reset_ms). physics_bound_steps_per_s: bare stepSimulation of the same
-scene divided by the substeps per env step. overhead_ms_per_step: env step time beyond it.
+timed separately as reset_ms). physics_bound_steps_per_s: the same env's dynamics alone (its
+batch-of-one world and person, guide_env/world.py and human.py: the substeps of rope, reel,
+drive and base, and the person's step), without PyBullet's contacts and rays, the sensors, the
+UKF, the observation or the reward. overhead_ms_per_step: env step time beyond it.
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ import time
 
 import gymnasium as gym
 import numpy as np
-import pybullet as pb
 
 import guide_env  # noqa: F401
 
@@ -43,12 +44,15 @@ def main() -> None:
     u = env.unwrapped
     substeps = u.cfg.substeps
     n_bare = 20 * args.steps
+    noise = u.noise.take(u._one)
+    rope_dir = np.array([[1.0, 0.0]])
     t0 = time.perf_counter()
     for _ in range(n_bare):
-        pb.stepSimulation(physicsClientId=u.client)
+        tension = u.world.step(noise["load_cell"])
+        u.human.step(tension, rope_dir, noise["heading"][:, 0], noise["hesitation"][:, 0])
     bare = (time.perf_counter() - t0) / n_bare
     env_rate = steps / step_time
-    bound = 1.0 / (bare * substeps)
+    bound = 1.0 / bare
     print(json.dumps({
         "scenario": args.scenario,
         "env_steps_per_s": round(env_rate, 1),

@@ -1,16 +1,17 @@
 #!/usr/bin/env python
-"""Cost of one BatchedHumanRobotUKF predict+update for N envs against N single filters. Prints JSON.
+"""Cost of one BatchedHumanRobotUKF predict+update for N envs. Prints JSON.
 
 The scenario of bench/ukf_timing.py per env (a robot driving S-turns at 0.4 m/s, each env with
 its own heading and phase, a human on the rope behind it, the detection missing 10% of steps
-per env), stepped for every env at once. batched: median ms per predict+update of the whole
-batch and us per env; single_ms: median ms of one HumanRobotUKF predict+update on the same
-scenario, so a batch of N replaces N * single_ms.
+per env), stepped for every env at once: median ms per predict+update of the whole batch and
+us per env, so N = 1 (the single env's and the robot's filter) against larger N is the gain of
+batching. The single filter HumanRobotUKF is test code now (tests/env/ukf_reference.py, the
+reference the kernels are checked against), so it is not timed here.
 
 Measured on 2 CPU cores shared with other work, where medians vary about 1.5x from run to run:
 N = 1, 1024, 4096 take 0.035-0.075, 1.7-3.0 and 7.1-11.8 ms (the numba kernels of
 guide_env/ukf_kernels.py; the NumPy version before them took 0.48, 15 and 48-100 ms), and
-single_ms is 0.23-0.47.
+the NumPy single filter took 0.23-0.47 ms.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from guide_env.batched_ukf import BatchedHumanRobotUKF  # noqa: E402
-from guide_env.estimation import EstimatorParams, HumanRobotUKF, wrap_angle  # noqa: E402
+from guide_env.estimation import EstimatorParams  # noqa: E402
+from guide_env.geometry import wrap_angle  # noqa: E402
 
 SIZES = (1, 64, 1024, 4096)
 
@@ -77,35 +79,18 @@ def time_batched(n: int, steps: int, p: EstimatorParams, seed: int) -> float:
     return float(np.median(times[1:]))
 
 
-def time_single(steps: int, p: EstimatorParams, seed: int) -> float:
-    """Median s per predict+update of one HumanRobotUKF on the same scenario."""
-    x0, inputs = scenario(1, p, seed)
-    ukf = HumanRobotUKF(p, x0[0])
-    times = np.empty(steps)
-    for k in range(steps):
-        u, force, rb, detected, pose = next(inputs)
-        t0 = time.perf_counter()
-        ukf.predict(u[0], force[0])
-        ukf.update(rb[0] if detected[0] else None, pose[0])
-        times[k] = time.perf_counter() - t0
-    return float(np.median(times))
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=400,
-                    help="steps timed for the single filter and N <= 64; larger N get "
-                         "steps * 64 / N, at least 20")
+                    help="steps timed for N <= 64; larger N get steps * 64 / N, at least 20")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     p = EstimatorParams()
-    single_ms = 1e3 * time_single(args.steps, p, args.seed)
     batched = {}
     for n in SIZES:
         ms = 1e3 * time_batched(n, max(20, args.steps * 64 // max(n, 64)), p, args.seed)
-        batched[str(n)] = {"ms": round(ms, 4), "us_per_env": round(1e3 * ms / n, 3),
-                           "speedup_vs_single": round(n * single_ms / ms, 2)}
-    print(json.dumps({"single_ms": round(single_ms, 4), "batched": batched}))
+        batched[str(n)] = {"ms": round(ms, 4), "us_per_env": round(1e3 * ms / n, 3)}
+    print(json.dumps({"batched": batched}))
 
 
 if __name__ == "__main__":

@@ -33,6 +33,7 @@ training:
   train_seeds: [0, 100000]        # episode seeds of training, demos and DAgger
   office_pool: 8                  # random_office maps per training env
   shield: true                    # PPO's actions pass the learned controllers' braking shield
+  backend: single                 # or vector: one batched env of n_envs (no shield there)
   eval_seed: 1000000              # held-out evaluation seeds start here
   eval_scenarios: [corridor, l_turn, doorway]
   eval_episodes: 4

@@ -1,8 +1,10 @@
-"""HumanRobotUKF over a leading env axis: N independent filters advanced together.
+"""The env's UKF over a leading env axis: N independent filters advanced together.
 
-The filter of ``guide_env.estimation`` (its Julier points and weights, process and measurement
-models, circular means and residuals, force rule and walking-dependent process noise), with
-every array carrying the env axis first: state (N, 7), covariance (N, 7, 7). Every
+The model of ``guide_env.estimation`` (Julier points and weights, process and measurement
+models, circular means and residuals, the force rule and a walking-dependent process noise),
+with every array carrying the env axis first: state (N, 7), covariance (N, 7, 7). The single
+env and the robot run it with N = 1; ``tests/env/ukf_reference.py`` is the same filter for one
+env, written for reading, which the tests check this one against. Every
 ``EstimatorParams`` field is per env, since a batched simulator may randomise them and
 ``set_human_params`` identifies alpha, beta per person.
 
@@ -50,7 +52,7 @@ def _stack_params(params: EstimatorParams | Sequence[EstimatorParams] | None, n:
 
 
 class BatchedHumanRobotUKF:
-    """N HumanRobotUKF filters with a leading env axis; see the module docstring.
+    """N filters with a leading env axis; see the module docstring.
 
     ``envs`` arguments select filters: None (all), a bool mask (N,) or distinct indices."""
 
@@ -113,7 +115,7 @@ class BatchedHumanRobotUKF:
     # --- lifecycle ------------------------------------------------------------------
 
     def default_P0(self) -> np.ndarray:
-        """HumanRobotUKF.default_P0 of each env, (N, 7, 7)."""
+        """Each env's initial covariance, (N, 7, 7): a human seen once, a localized robot, velocity unknown."""
         pos, yaw, v = (self._par[:, COL[n]] for n in ("sigma_pos", "sigma_yaw", "sigma_v_walk"))
         ones = np.ones(self.num_envs)
         diag = np.stack([0.1**2 * ones, 0.1**2 * ones, pos**2, pos**2, yaw**2, v**2, v**2], axis=1)
@@ -123,7 +125,7 @@ class BatchedHumanRobotUKF:
               walking: bool | np.ndarray = False) -> None:
         """Restart the selected n envs from x0 (n, 5) with zero human velocity, or (n, 7);
         P0 None (default_P0), (7, 7) for all or (n, 7, 7); walking a bool or (n,).
-        Parameters (set_human_params included) are kept, as in HumanRobotUKF.reset."""
+        Parameters (set_human_params included) are kept."""
         idx = self._indices(envs)
         n = idx.size
         x0 = np.asarray(x0, dtype=float)

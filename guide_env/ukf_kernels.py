@@ -1,6 +1,6 @@
 """Numba kernels of BatchedHumanRobotUKF: one predict and one update over the env axis.
 
-Each kernel loops over the envs and does HumanRobotUKF's algebra per env (Cholesky of P, the 15
+Each kernel loops over the envs and does the filter's algebra per env (Cholesky of P, the 15
 Julier points, process or measurement model, circular means, covariances, gain) in scalar loops,
 in place on the batch's arrays. The caller checks the arguments. The kernels are serial
 (no parallel=True) because the simulator shares its few cores with other work. A P that is not
@@ -8,7 +8,8 @@ positive definite raises numpy's LinAlgError, as np.linalg.cholesky does, with t
 it already advanced.
 
 numba's cache watches this file only, so the parameter columns and the force rule, which the
-compiled code freezes, are written out here rather than taken from guide_env.estimation.
+compiled code freezes, are written out here rather than taken from guide_env.estimation
+(tests/env/test_estimation.py checks the force rule against the paper's table).
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ _JIT = {"cache": True, "error_model": "numpy", "fastmath": {"contract"}}
 @njit(**_JIT)
 def _force_rule(q: bool, f_next: float, f_prev: float, F_th: float, delta_F: float,
                 step_T: float) -> bool:
-    """estimation.force_rule, the paper's transition equation q_{k+1} = delta(q_k, F_{k+1}, F_k)."""
+    """The paper's transition equation q_{k+1} = delta(q_k, F_{k+1}, F_k) on the load cell's force."""
     dF = f_next - f_prev
     if q:
         return dF >= -delta_F * step_T and f_prev >= F_th
@@ -143,7 +144,7 @@ def _julier_weights(kappa: float, w: np.ndarray) -> float:
 def predict(x: np.ndarray, P: np.ndarray, par: np.ndarray, u: np.ndarray, force: np.ndarray,
             dt: np.ndarray, q_force: np.ndarray, force_seen: np.ndarray, force_filt: np.ndarray,
             force_sample: np.ndarray, since_step: np.ndarray) -> None:
-    """HumanRobotUKF.predict of every env: the force rule, then x (N, 7), P (N, 7, 7) in place."""
+    """The predict of every env: the force rule, then x (N, 7), P (N, 7, 7) in place."""
     L = np.zeros((_N, _N))
     sig = np.empty((_N_SIGMA, _N))
     cos_yaw, sin_yaw, w = np.empty(_N_SIGMA), np.empty(_N_SIGMA), np.empty(_N_SIGMA)
@@ -234,7 +235,7 @@ def predict(x: np.ndarray, P: np.ndarray, par: np.ndarray, u: np.ndarray, force:
 @njit(**_JIT)
 def update(x: np.ndarray, P: np.ndarray, par: np.ndarray, range_bearing: np.ndarray,
            detected: np.ndarray, pose: np.ndarray, localized: np.ndarray) -> None:
-    """HumanRobotUKF.update of every env on its measured part of z = (l, phi, xd, yd, theta):
+    """The update of every env on its measured part of z = (l, phi, xd, yd, theta):
     (l, phi) where detected, (xd, yd, theta) where localized; other envs keep (x, P).
 
     h reads the first 5 states only, and points 6, 7, 13, 14 (x +- L[:, 5 or 6]) differ from x

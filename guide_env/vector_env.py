@@ -17,6 +17,8 @@ random streams (:mod:`guide_env.noise`).
 Worlds: ``scenarios`` (default: the config's scenario) are planned once at construction; a
 ``random_office`` among them stands for ``office_pool`` offices from ``office_seed``. An
 episode of seed s plays world ``s % len(worlds)``, so a reset never waits for a map or an A*.
+After its first episode an env draws its next seeds from ``seed_range`` (training keeps to its
+own seeds so).
 """
 
 from __future__ import annotations
@@ -53,9 +55,14 @@ class GuideDogVecEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, config: str | None = None, scenarios: Sequence[str] | None = None,
-                 office_pool: int = 16, office_seed: int = 0, **overrides: Any) -> None:
+                 office_pool: int = 16, office_seed: int = 0, seed_range: tuple[int, int] | None = None,
+                 **overrides: Any) -> None:
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        if seed_range is not None and not 0 <= seed_range[0] < seed_range[1]:
+            raise ValueError(f"seed_range must be (lo, hi) with 0 <= lo < hi, got {seed_range!r}")
+        # the episode seeds an env draws after its first (GuideDog-v0's: [0, 2**31 - 1))
+        self.seed_range = tuple(seed_range) if seed_range is not None else (0, 2**31 - 1)
         self.cfg: EnvConfig = load_env_config(config, **{"obs_mode": "flat", **overrides})
         if self.cfg.obs_mode != "flat":
             raise ValueError(f"GuideDogVecEnv has GuideDog-v0's flat observation only, not obs_mode={self.cfg.obs_mode!r}")
@@ -139,7 +146,7 @@ class GuideDogVecEnv(VectorEnv):
     def _reset_envs(self, idx: np.ndarray, seeds: list[int | None]) -> np.ndarray:
         """New episodes in envs ``idx``: seeds given, else each env's next from its own stream."""
         cfg = self.cfg
-        ep = np.array([int(s) if s is not None else int(self._env_rngs[i].integers(2**31 - 1)) for i, s in zip(idx, seeds)])
+        ep = np.array([int(s) if s is not None else int(self._env_rngs[i].integers(*self.seed_range)) for i, s in zip(idx, seeds)])
         self.episode_seed[idx] = ep
         human_rngs = self.noise.reseed(idx, ep)
         self.which[idx] = ep % len(self.scenarios)
@@ -195,6 +202,7 @@ class GuideDogVecEnv(VectorEnv):
             info["final_obs"] = obs.copy()
             info["_final_obs"] = terminated | truncated
             info["final_info"] = {"metrics": self._metrics(done, success), "episode_seed": self.episode_seed.copy(),
+                                  "scenario": np.array([sc.name for sc in self.scenarios])[self.which],
                                   "_metrics": info["_final_obs"].copy()}
             info["_final_info"] = info["_final_obs"].copy()
             obs[done] = self._reset_envs(done, [None] * len(done))

@@ -147,6 +147,8 @@ class TrainingConfig:
     train_seeds: tuple[int, int]
     office_pool: int = param(ge=1)  # random_office maps per training env (generating one costs seconds)
     shield: bool  # PPO's actions pass the learned controllers' braking shield
+    # single: n_envs GuideDog-v0 processes; vector: one batched env of n_envs (guide_env/vector_env.py)
+    backend: str = param(choices=("single", "vector"))
     eval_seed: int = param(ge=0)
     eval_scenarios: list[str] = param(check=_nonempty)
     eval_episodes: int = param(ge=1)
@@ -232,6 +234,9 @@ def load_train_config(path: str | Path | None = None) -> TrainConfig:
     lo, hi = t.train_seeds
     if not 0 <= lo < hi <= t.eval_seed:
         raise ConfigError(f"training.train_seeds {lo, hi} must be a range below training.eval_seed {t.eval_seed}")
+    if t.backend == "vector" and t.shield:
+        raise ConfigError("training.shield: the braking shield runs per env on GuideDog-v0; with training.backend "
+                          "vector set training.shield: false")
     _check_env_kwargs(cfg)
     return cfg
 

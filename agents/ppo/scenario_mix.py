@@ -123,9 +123,15 @@ def _env_thunk(scenarios: list[str], seed_range: tuple[int, int], env_kwargs: di
 
 
 def make_vec_env(cfg: TrainConfig, n_envs: int) -> VecEnv:
-    """n_envs training envs (subprocesses when more than one); not normalised."""
+    """n_envs training envs (``training.backend`` single: subprocesses when more than one;
+    vector: one batched env, its offices and seeds from the training range); not normalised."""
     if n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     t, worker = cfg.training, n_envs > 1
+    if t.backend == "vector":
+        from agents.ppo.vector_backend import GuideDogSB3VecEnv
+
+        return GuideDogSB3VecEnv(n_envs, scenarios=t.scenarios, office_pool=t.office_pool, office_seed=t.train_seeds[0],
+                                 seed_range=t.train_seeds, **cfg.env_kwargs)
     thunks = [_env_thunk(t.scenarios, t.train_seeds, cfg.env_kwargs, t.office_pool, t.shield, worker) for _ in range(n_envs)]
     return SubprocVecEnv(thunks, start_method="spawn") if worker else DummyVecEnv(thunks)

@@ -56,6 +56,7 @@ class GuideDogSB3VecEnv(VecEnv):
                     "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
                     "metrics": {k: v[i].item() for k, v in final["metrics"].items()},
                     "episode_seed": int(final["episode_seed"][i]),
+                    "scenario_name": final["scenario"][i],
                     "episode": {"r": float(self._returns[i]), "l": int(self._lengths[i])},
                 }
             self._returns[dones] = 0.0

@@ -45,6 +45,8 @@ def test_shipped_config_parses_with_zoo_schedules():
     (lambda d: d["GuideDog-v0"].update(n_stepz=3), "n_stepz"),
     (lambda d: d["bc"].update(epochz=3), "epochz"),
     (lambda d: d["GuideDog-v0"]["policy_kwargs"].update(activation_fn="swish"), "activation_fn"),
+    (lambda d: d["training"].update(backend="vector", shield=True), "training.shield"),
+    (lambda d: d["training"].update(backend="gpu"), "training.backend"),
 ])
 def test_bad_config_is_named(tmp_path, edit, match):
     with pytest.raises(ValueError, match=match):
@@ -213,3 +215,17 @@ def test_training_draws_the_narrow_suite_and_never_the_paper_routes():
     scenarios = load_train_config().training.scenarios
     assert set(NARROW_SUITE) - {"paper_route_v2"} <= set(scenarios)
     assert not {"paper_route", "paper_route_v2"} & set(scenarios)
+
+
+def test_the_vector_backend_is_one_batched_env_of_the_training_worlds_and_seeds(tmp_path):
+    from agents.ppo.scenario_mix import make_vec_env
+    from agents.ppo.vector_backend import GuideDogSB3VecEnv
+
+    def vector(d):
+        d["training"].update(backend="vector", shield=False, scenarios=["corridor", "l_turn"], train_seeds=[100, 200])
+
+    venv = make_vec_env(load_train_config(_write(tmp_path, vector)), 3)
+    assert isinstance(venv, GuideDogSB3VecEnv) and venv.num_envs == 3
+    assert [sc.name for sc in venv.env.scenarios] == ["corridor", "l_turn"] and venv.env.seed_range == (100, 200)
+    venv.reset()
+    assert all(100 <= s < 200 for s in venv.env.episode_seed)

@@ -1,4 +1,7 @@
-"""BatchedHumanRobotUKF against K independent HumanRobotUKF filters on the same inputs."""
+"""BatchedHumanRobotUKF against K independent HumanRobotUKF filters on the same inputs.
+
+HumanRobotUKF is the single filter written for reading (tests/env/ukf_reference.py); it is
+checked here against filterpy's Julier points, and the batched kernels against it."""
 
 from __future__ import annotations
 
@@ -7,9 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from ukf_reference import HumanRobotUKF, force_rule
 
 from guide_env.batched_ukf import BatchedHumanRobotUKF
-from guide_env.estimation import EstimatorParams, HumanRobotUKF, force_rule, wrap_angle
+from guide_env.estimation import EstimatorParams
+from guide_env.geometry import wrap_angle
 
 STEPS = 200
 K_ROPE, L0_ROPE = 200.0, 1.0  # N/m, m: elastic rope from the fixed point to the hand
@@ -189,6 +194,24 @@ def test_inputs_exercise_the_filter() -> None:
     assert not inputs.detected[BLACKOUT[0]].any() and not inputs.localized[BLACKOUT[0]].any()
     yaw0 = inputs.pose[:, 0, 2][inputs.localized[:, 0]]
     assert np.any(yaw0 > 3.0) and np.any(yaw0 < -3.0)
+
+
+def test_reference_sigma_points_follow_filterpy() -> None:
+    """The reference's hand-drawn sigma points are filterpy's Julier points (yaw near pi, so the
+    wrap matters)."""
+    from filterpy.kalman import JulierSigmaPoints
+
+    ukf = HumanRobotUKF(None, np.array([-1.5, 0.2, 0.1, -0.1, np.pi - 0.01, 0.3, 0.0]))
+    for _ in range(3):
+        ukf.predict(np.array([0.4, 0.0, 0.2]), 20.0)
+
+    def subtract(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        d = np.subtract(a, b)
+        d[4] = wrap_angle(d[4])
+        return d
+
+    ref = JulierSigmaPoints(7, kappa=ukf.params.kappa, subtract=subtract).sigma_points(ukf.x, ukf.P)
+    np.testing.assert_allclose(ukf._sigma_points(), ref, rtol=0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", [0, 1])

@@ -1,4 +1,5 @@
-"""UKF tests on a self-contained synthetic run: a human pulled behind a robot."""
+"""Behaviour of the production UKF, BatchedHumanRobotUKF with a batch of one (the single env's
+and the robot's filter), on a self-contained synthetic run: a human pulled behind a robot."""
 
 from __future__ import annotations
 
@@ -7,15 +8,67 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 from scipy.stats import chi2
+from ukf_reference import force_rule
 
-from guide_env.estimation import (EstimatorParams, HumanRobotUKF, ellipse_axes, force_rule,
-                                  wrap_angle)
+from guide_env import ukf_kernels
+from guide_env.batched_ukf import BatchedHumanRobotUKF
+from guide_env.estimation import EstimatorParams
+from guide_env.geometry import wrap_angle
 
 DT = 0.05
 K_ROPE, L0_ROPE = 200.0, 1.0  # N/m, m: elastic rope from the fixed point to the hand
 OCCLUDED = (30.0, 31.0)  # s, no human detection
 NO_LOCALIZATION = (30.4, 30.7)  # s, inside the occlusion: predict only
 WARMUP = 5.0  # s, excluded from RMSE and NEES
+
+
+class SingleEnvUKF:
+    """BatchedHumanRobotUKF with N = 1 behind a single env's API: x0 (5,) or (7,), predict with
+    u (3,) and a float force, update with (l, phi) and (xd, yd, theta) or None, outputs of one
+    env. It only reshapes; the batched filter checks the arguments."""
+
+    def __init__(self, params: EstimatorParams | None, x0: np.ndarray,
+                 P0: np.ndarray | None = None, walking: bool = False) -> None:
+        self._ukf = BatchedHumanRobotUKF(params, np.asarray(x0, dtype=float)[None], P0, walking)
+
+    def reset(self, x0: np.ndarray, P0: np.ndarray | None = None, walking: bool = False) -> None:
+        self._ukf.reset(None, np.asarray(x0, dtype=float)[None], P0, walking)
+
+    def set_human_params(self, alpha: float, beta: float) -> None:
+        self._ukf.set_human_params(alpha, beta)
+
+    def predict(self, u_body: np.ndarray, force_magnitude: float) -> None:
+        self._ukf.predict(np.asarray(u_body, dtype=float)[None],
+                          np.asarray(force_magnitude, dtype=float).reshape(1))
+
+    def update(self, range_bearing: tuple[float, float] | None,
+               pose: tuple[float, float, float] | None) -> None:
+        self._ukf.update(None if range_bearing is None else np.asarray(range_bearing, dtype=float)[None],
+                         None if pose is None else np.asarray(pose, dtype=float)[None])
+
+    @property
+    def x(self) -> np.ndarray:
+        return self._ukf.x[0]
+
+    @property
+    def P(self) -> np.ndarray:
+        return self._ukf.P[0]
+
+    @property
+    def human_position(self) -> np.ndarray:
+        return self._ukf.human_position[0]
+
+    @property
+    def human_velocity(self) -> np.ndarray:
+        return self._ukf.human_velocity[0]
+
+    @property
+    def walking_by_force(self) -> bool:
+        return bool(self._ukf.walking_by_force[0])
+
+    @property
+    def walking(self) -> bool:
+        return bool(self._ukf.walking[0])
 
 
 @dataclass
@@ -61,7 +114,7 @@ def simulate(seed: int, heading0: float = 0.0, duration: float = 45.0, realistic
     heading_err, gait_phase = 0.0, rng.uniform(0.0, 2.0 * np.pi)
 
     x0 = np.concatenate([xh + rng.normal(0.0, 0.1, 2), xd + rng.normal(0.0, [0.02, 0.02, 0.01])])
-    ukf = HumanRobotUKF(p, x0)
+    ukf = SingleEnvUKF(p, x0)
     if filter_ab is not None:
         ukf.set_human_params(*filter_ab)
 
@@ -220,7 +273,7 @@ def test_heading_west_crosses_pi() -> None:
 def test_bearing_residual_wraps() -> None:
     """A detection at phi = -pi + eps of a human predicted at phi = pi - eps moves the estimate by
     about 2 eps, not 2 pi."""
-    ukf = HumanRobotUKF(None, np.array([-1.5, 0.0, 0.0, 0.0, 0.0]))
+    ukf = SingleEnvUKF(None, np.array([-1.5, 0.0, 0.0, 0.0, 0.0]))
     before = ukf.human_position
     ukf.update((1.5, -np.pi + 0.01), (0.0, 0.0, 0.0))
     assert np.linalg.norm(ukf.human_position - before) < 0.05
@@ -245,50 +298,40 @@ def test_deterministic() -> None:
     assert np.array_equal(a.est, b.est) and np.array_equal(a.cov, b.cov)
 
 
-def test_sigma_points_follow_filterpy() -> None:
-    """The hand-drawn sigma points are filterpy's Julier points (yaw near pi, so the wrap matters)."""
-    from filterpy.kalman import JulierSigmaPoints
-
-    ukf = HumanRobotUKF(None, np.array([-1.5, 0.2, 0.1, -0.1, np.pi - 0.01, 0.3, 0.0]))
-    for _ in range(3):
-        ukf.predict(np.array([0.4, 0.0, 0.2]), 20.0)
-
-    def subtract(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        d = np.subtract(a, b)
-        d[4] = wrap_angle(d[4])
-        return d
-
-    ref = JulierSigmaPoints(7, kappa=ukf.params.kappa, subtract=subtract).sigma_points(ukf.x, ukf.P)
-    np.testing.assert_allclose(ukf._sigma_points(), ref, rtol=0.0, atol=1e-12)
-
-
-def test_ellipse_axes() -> None:
-    semi, angle = ellipse_axes(np.diag([0.04, 0.01]))
-    r = np.sqrt(chi2.ppf(0.95, 2))
-    np.testing.assert_allclose(semi, [0.2 * r, 0.1 * r])
-    assert abs(np.sin(angle)) < 1e-12
-
-
 def test_state_and_flags() -> None:
-    ukf = HumanRobotUKF(None, np.array([-1.5, 0.0, 0.0, 0.0, 0.0]))
+    ukf = SingleEnvUKF(None, np.array([-1.5, 0.0, 0.0, 0.0, 0.0]))
     assert not ukf.walking and not ukf.walking_by_force
     for _ in range(8):  # a force step well above F_th: the rule says walk
         ukf.predict(np.array([0.4, 0.0, 0.0]), 20.0)
     assert ukf.walking_by_force and ukf.walking
     assert ukf.human_velocity[0] > 0.0  # pulled toward +x
     assert ukf.x.shape == (7,) and ukf.P.shape == (7, 7)
-    ukf.set_human_params(0.03, 0.0)
-    assert ukf.params.alpha == 0.03
 
 
-def test_force_rule_matches_paper() -> None:
+def test_set_human_params_is_the_identified_model() -> None:
+    """set_human_params(0.03, 0.0) gives the filter built with alpha = 0.03, beta = 0."""
+    x0 = np.array([-1.5, 0.0, 0.0, 0.0, 0.0])
+    default, identified = SingleEnvUKF(None, x0), SingleEnvUKF(None, x0)
+    built = SingleEnvUKF(EstimatorParams(alpha=0.03, beta=0.0), x0)
+    identified.set_human_params(0.03, 0.0)
+    for _ in range(8):
+        for f in (default, identified, built):
+            f.predict(np.array([0.4, 0.0, 0.0]), 20.0)
+    np.testing.assert_array_equal(identified.x, built.x)
+    np.testing.assert_array_equal(identified.P, built.P)
+    assert identified.human_velocity[0] != default.human_velocity[0]
+
+
+@pytest.mark.parametrize("rule", [force_rule, ukf_kernels._force_rule],
+                         ids=["reference_drives_the_simulated_human", "kernels"])
+def test_force_rule_matches_paper(rule) -> None:
     kw = dict(F_th=8.0, delta_F=15.0, step_T=0.2)
-    assert force_rule(False, 6.0, 2.0, **kw)  # fast rise starts walking
-    assert not force_rule(False, 3.0, 2.0, **kw)
-    assert force_rule(False, 10.0, 9.0, **kw)  # above threshold
-    assert not force_rule(True, 10.0, 14.0, **kw)  # fast drop stops
-    assert not force_rule(True, 7.5, 7.0, **kw)  # below threshold
-    assert force_rule(True, 19.0, 20.0, **kw)
+    assert rule(False, 6.0, 2.0, **kw)  # fast rise starts walking
+    assert not rule(False, 3.0, 2.0, **kw)
+    assert rule(False, 10.0, 9.0, **kw)  # above threshold
+    assert not rule(True, 10.0, 14.0, **kw)  # fast drop stops
+    assert not rule(True, 7.5, 7.0, **kw)  # below threshold
+    assert rule(True, 19.0, 20.0, **kw)
 
 
 @pytest.mark.parametrize("call", [
@@ -301,13 +344,13 @@ def test_force_rule_matches_paper() -> None:
 ])
 def test_bad_input_raises(call) -> None:
     with pytest.raises(ValueError):
-        call(HumanRobotUKF(None, np.array([-1.5, 0.0, 0.0, 0.0, 0.0])))
+        call(SingleEnvUKF(None, np.array([-1.5, 0.0, 0.0, 0.0, 0.0])))
 
 
 def test_bad_params_raise() -> None:
     with pytest.raises(ValueError, match="sigma_l"):
         EstimatorParams(sigma_l=0.0)
     with pytest.raises(ValueError, match="x0"):
-        HumanRobotUKF(None, [0.0, 0.0, np.nan, 0.0, 0.0])
+        SingleEnvUKF(None, [0.0, 0.0, np.nan, 0.0, 0.0])
     with pytest.raises(ValueError, match="P0"):
-        HumanRobotUKF(None, np.zeros(5), P0=-np.eye(7))
+        SingleEnvUKF(None, np.zeros(5), P0=-np.eye(7))
