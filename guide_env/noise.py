@@ -1,7 +1,7 @@
 """Each env's own random streams, drawn in blocks so that a batch of envs takes them at once.
 
-An episode of seed ``s`` has two streams, as in ``GuideDog-v0``: ``default_rng([s, 1])`` for
-the person (drawn at reset, then their decisions) and ``default_rng([s, 2])`` for the sensors.
+An episode of seed ``s`` has two streams, in both backends: ``default_rng([s, 1])`` for the
+person (drawn at reset, then their decisions) and ``default_rng([s, 2])`` for the sensors.
 A step takes the same count of numbers from every env; an env draws its next ``block`` steps'
 worth in one call per stream when it runs out, so a batch of N pays N generator calls every
 ``block`` steps, not every step.

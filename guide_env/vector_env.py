@@ -129,7 +129,6 @@ class GuideDogVecEnv(VectorEnv):
         for i, s in enumerate(seeds):
             if s is not None or self._env_rngs[i] is None:
                 self._env_rngs[i], _ = seeding.np_random(s)
-        episode = [s if s is not None else None for s in seeds]
         idx = np.arange(n)
         self._counters = {k: np.zeros(n, dtype=np.int64) for k in ("human_collisions", "robot_collisions", "rope_contacts")}
         self._log_force = np.zeros((n, self._max_steps))
@@ -139,7 +138,7 @@ class GuideDogVecEnv(VectorEnv):
         self.t = np.zeros(n)
         self._path_s = np.zeros(n)
         self._heading = np.zeros(n)
-        obs = self._reset_envs(idx, episode)
+        obs = self._reset_envs(idx, seeds)
         self._needs_reset = False
         return obs, {"episode_seed": self.episode_seed.copy()}
 
