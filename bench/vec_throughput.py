@@ -69,7 +69,7 @@ def batched(scenario: str, n: int, seconds: float) -> tuple[float, float]:
 
     def physics() -> None:
         noise = env.noise.take(all_envs)
-        world.apply_command(env._to_command(actions[k[0] % 64]), env.dt)
+        world.apply_command(env.scale.to_command(actions[k[0] % 64]), env.dt)
         tension = world.step(noise["load_cell"])
         world.state.human_velocity = people.step(tension, np.tile([1.0, 0.0], (n, 1)), noise["heading"][:, 0],
                                                  noise["hesitation"][:, 0])

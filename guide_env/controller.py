@@ -108,9 +108,11 @@ class ActionScale:
         return ActionScale(r.vx_min, r.vx_max, r.vy_max, r.yaw_rate_max, cfg.fcd.command_max)
 
     def to_command(self, action: np.ndarray) -> np.ndarray:
+        """Commands (..., 4) of actions (..., 4): one env's or a batch's."""
         a = np.clip(action, -1.0, 1.0)
-        vx = a[0] * (self.vx_max if a[0] >= 0 else -self.vx_min)
-        return np.array([vx, a[1] * self.vy_max, a[2] * self.yaw_rate_max, 0.5 * (a[3] + 1.0) * self.force_max])
+        vx = a[..., 0] * np.where(a[..., 0] >= 0, self.vx_max, -self.vx_min)
+        return np.stack([vx, a[..., 1] * self.vy_max, a[..., 2] * self.yaw_rate_max, 0.5 * (a[..., 3] + 1.0) * self.force_max],
+                        axis=-1)
 
     def to_action(self, command: np.ndarray) -> np.ndarray:
         vx, vy, w, f = command

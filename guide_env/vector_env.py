@@ -174,7 +174,7 @@ class GuideDogVecEnv(VectorEnv):
             raise ValueError(f"actions must be finite; envs {np.flatnonzero(~np.isfinite(a).all(axis=1)).tolist()} are not")
         cfg, st, all_envs = self.cfg, self.world.state, np.arange(self.num_envs)
         noise = self.noise.take(all_envs)
-        self.world.apply_command(self._to_command(a), self.dt)
+        self.world.apply_command(self.scale.to_command(a), self.dt)
         tension = self.world.step(noise["load_cell"]).copy()
         self.t += self.dt
         # The person walks towards the pull as seen from their walked track (GuideDog-v0).
@@ -206,12 +206,6 @@ class GuideDogVecEnv(VectorEnv):
             info["_final_info"] = info["_final_obs"].copy()
             obs[done] = self._reset_envs(done, [None] * len(done))
         return obs, reward.astype(np.float64), terminated, truncated, info
-
-    def _to_command(self, a: np.ndarray) -> np.ndarray:
-        """ActionScale.to_command per env."""
-        s, a = self.scale, np.clip(a, -1.0, 1.0)
-        vx = a[:, 0] * np.where(a[:, 0] >= 0, s.vx_max, -s.vx_min)
-        return np.stack([vx, a[:, 1] * s.vy_max, a[:, 2] * s.yaw_rate_max, 0.5 * (a[:, 3] + 1.0) * s.force_max], axis=1)
 
     def _track(self) -> np.ndarray:
         return self.world.state.human - self.people.sway_offset
