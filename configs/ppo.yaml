@@ -1,16 +1,17 @@
 # Learned guide controllers (train.py). The GuideDog-v0 section has rl-baselines3-zoo's shape
 # (policy_kwargs and normalize as mappings, not strings); the other sections are the
-# imitation stages. Sized for the shipped model on a 2-core machine (~80-100 min in all).
+# imitation stages. Sized for the shipped model on a 2-core machine: PPO runs on the batched env
+# (training.backend: vector), 512 worlds at once.
 # The one home of every value: agents/ppo/config.py declares each key's type and range only.
 # A --config file of your own is merged onto this one (every key optional there); a PPO key
 # this section leaves out (target_kl), or sets to null, keeps SB3's default.
 GuideDog-v0:
-  n_envs: 2
-  n_timesteps: 300000
+  n_envs: 512
+  n_timesteps: 10000000
   policy: MlpPolicy
-  n_steps: 1024
-  batch_size: 256
-  n_epochs: 10
+  n_steps: 64
+  batch_size: 8192
+  n_epochs: 4
   gamma: 0.99
   gae_lambda: 0.95
   learning_rate: lin_3e-4
@@ -32,22 +33,25 @@ training:
               side_door_1.0_1.2, side_door_1.1_1.2, u_turn, pillar_0.9]
   train_seeds: [0, 100000]        # episode seeds of training, demos and DAgger
   office_pool: 8                  # random_office maps per training env
-  shield: true                    # PPO's actions pass the learned controllers' braking shield
-  backend: single                 # or vector: one batched env of n_envs (no shield there)
+  shield: false                   # single backend only: PPO's actions pass the learned controllers' braking shield
+  backend: vector                 # one batched env of n_envs (guide_env/vector_env.py), or single: GuideDog-v0 processes
   eval_seed: 1000000              # held-out evaluation seeds start here
   eval_scenarios: [corridor, l_turn, doorway]
   eval_episodes: 4
   eval_controllers: [mpc, elastic, inelastic]   # the fair RCI needs these reference rows
   seed: 0
-  checkpoint_every: 20000
+  checkpoint_every: 1000000
   keep_checkpoints: 2
   workers: 2
 
 demos:
   expert: mpc                     # the MPC without its identification manoeuvre
-  episodes: 100
+  episodes: 64
   episodes_per_shard: 1
-  scenarios: [corridor, l_turn, doorway, random_office]  # offices: new maps each seed (~25 MPC steps/s)
+  # no random_office: each seed is a new map, whose A* and stop search can take minutes
+  scenarios: [corridor, l_turn, doorway, bend_1.0_1.2, bend_1.2_1.0, bend_1.1_1.1, bend_1.2_1.2, bend_1.5_1.0,
+              side_door_0.9_1.0, side_door_1.0_1.0, side_door_1.1_1.0, side_door_0.9_1.2, side_door_1.0_1.2,
+              side_door_1.1_1.2, u_turn, pillar_0.9]
 
 bc:
   epochs: 40
@@ -58,7 +62,7 @@ bc:
   min_log_std: -1.6
 
 dagger:
-  rounds: 4
+  rounds: 0                       # each round is MPC labelling on the single env: out of the hour's budget
   episodes: 20
   beta: 0.5                       # expert's action applied with this probability in round 1: keeps
                                   # the first rounds near states the MPC's labels are consistent in
@@ -68,5 +72,5 @@ dagger:
 
 finetune:
   bc_coef: 1.0
-  bc_decay_steps: 150000
+  bc_decay_steps: 2000000
   bc_batch_size: 256

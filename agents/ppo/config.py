@@ -24,7 +24,7 @@ from guide_env.config import CONFIG_DIR, load_env_config
 from guide_env.loader import ConfigError, build, merge, param, read_yaml
 
 ENV_ID = "GuideDog-v0"
-HELD_OUT = ("paper_route",)
+HELD_OUT = ("paper_route", "paper_route_v2")
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}
 # What ActorCriticPolicy takes besides the spaces and the schedule SB3 passes itself.
 POLICY_KEYS = frozenset(inspect.signature(ActorCriticPolicy.__init__).parameters) - {
