@@ -8,8 +8,9 @@ decisions every ``human.step_T`` (0.2 s), FCD force loop ``fcd.loop_hz`` (80). O
     -> human model on the felt force -> PyBullet posed there: wall contacts, LiDAR rays
     -> sensors -> UKF -> observation, reward, metrics
 
-The dynamics, the person, the sensors' noise and the UKF are the batched env's code
-(guide_env/vector_env.py) with a batch of one; PyBullet gives the contacts, rays and rendering.
+The dynamics, the person, the sensors' noise, the UKF and the episode's bookkeeping (logs, reward,
+end, metrics: guide_env/episode.py) are the batched env's code (guide_env/vector_env.py) with a
+batch of one; PyBullet gives the contacts, rays and rendering.
 """
 
 from __future__ import annotations
@@ -23,19 +24,16 @@ import pybullet as pb
 from gymnasium import spaces
 
 from guide_env import grid_sensing as G
-from guide_env import metrics as M
 from guide_env.config import EnvConfig, load_env_config
 from guide_env.controller import ActionScale, ScenarioInfo
-from guide_env.geometry import (
-    base_from_fixed_point,
-    body_circles,
-    fixed_point,
-    wrap_trig,
-)
+from guide_env.episode import MIN_HUMAN_STEP as MIN_HUMAN_STEP  # re-exported
+from guide_env.episode import EpisodeBook, rope_direction
+from guide_env.geometry import base_from_fixed_point, body_circles, fixed_point
 from guide_env.human import HumanBatch, HumanParams
 from guide_env.maps import MapError
 from guide_env.noise import NoiseBank, step_layout
 from guide_env.observation import FLAT_KEYS, ObservationBuilder, observation_space
+from guide_env.path_batch import PathBatch
 from guide_env.planning import env_planner_params, episode_reference_path
 from guide_env.reference_path import ReferencePath
 from guide_env.robot import KinematicLaikago
@@ -44,8 +42,8 @@ from guide_env.sensors import Lidar, measure
 from guide_env.walls import build_walls
 from guide_env.world import TractionView, World
 
-# A human step shorter than this (0.1 m/s over a 0.2 s step) gives no heading.
-MIN_HUMAN_STEP = 0.02
+# What only GuideDog-v0 logs, besides the book's force, track and q (episode_log's order).
+EXTRA_LOGS = ("robot", "human", "string", "command", "est_mean", "est_cov")
 
 
 def robot_start(scenario: Scenario, path: ReferencePath, cfg: EnvConfig) -> tuple[float, float, float]:
@@ -132,12 +130,11 @@ class GuideEnv(gym.Env):
         self.robot.reset(rx, ry, ryaw)
         self._place_human()
         self.t = 0.0
-        self._log = {k: [] for k in ("t", "force", "track", "q", "robot", "human", "string", "command", "est_mean", "est_cov")}
-        self._counters = {"human_collisions": 0, "robot_collisions": 0, "rope_contacts": 0}
-        self._path_s = 0.0
-        self._heading = hth
-        self._ref_time = max(self.path.length / 0.5, 1.0)
+        self._log: dict[str, list] = {k: [] for k in ("t", *EXTRA_LOGS)}
         self.time_limit = self.cfg.episode.limit_for(self.path.length)  # s
+        self.book = EpisodeBook(self.cfg, PathBatch([self.path]), n=1, max_steps=math.ceil(self.time_limit / self.dt) + 2,
+                                steps_per_decision=self.human.steps_per_decision)
+        self.book.reset(self._one, np.zeros(1, dtype=np.int64), self._track(), np.array([hth]))
         info = ScenarioInfo(scenario.name, scenario.grid, np.array(scenario.goal), self.path, self.cfg, self.dt)
         self.scenario_info = info
         self.observer = ObservationBuilder(self.cfg, info, privileged=self.cfg.privileged)
@@ -164,36 +161,33 @@ class GuideEnv(gym.Env):
         noise = self.noise.take(self._one)
         self.world.apply_command(self.scale.to_command(a)[None], self.dt)
         self.robot.command = self.command[:3]
-        tension = float(self.world.step(noise["load_cell"])[0])
+        tensions = self.world.step(noise["load_cell"]).copy()
+        tension = float(tensions[0])
         st = self.world.state
         self.robot.place(*st.base[0, :3], st.base[0, 3:6])
         self.t += self.dt
-        # The person walks towards the pull as seen from their walked track: a gait's sway
-        # moves the body, not the way they steer.
-        rope_vec = self._track() - np.array(self._fixed_point())
-        d = float(np.linalg.norm(rope_vec))
-        rope_dir = -rope_vec / d if d > 1e-9 else np.zeros(2)
-        q_before = self.human_state
-        self.world.state.human_velocity[:] = self.human.step(np.array([tension]), rope_dir[None], noise["heading"][:, 0],
-                                                             noise["hesitation"][:, 0])
+        rope_dir = rope_direction(self._track(), np.array([self._fixed_point()]))
+        q_before = self.human.q.copy()
+        st.human_velocity[:] = self.human.step(tensions, rope_dir, noise["heading"][:, 0], noise["hesitation"][:, 0])
         self._place_human()
         self.robot.animate(self.dt)
         events = self._check_contacts()
         obs = self._observe(noise)
         self._record()
-        terms = self._reward_terms(tension, q_before, events)
-        reward = float(sum(terms.values()))
-        success = float(np.linalg.norm(self.human_xy - np.asarray(self.scenario.goal))) < self.cfg.episode.goal_tolerance
-        collided = events["human_collision"] or events["robot_collision"]
-        terminated = bool(success or collided or (events["rope_contact"] and self.cfg.episode.end_on_rope_contact))
-        if success:
-            terms["success"] = self.cfg.reward.success
-            reward += terms["success"]
-        truncated = bool(not terminated and self.t >= self.time_limit - 1e-9)
-        info: dict[str, Any] = {"reward_terms": terms, "human_state": self.human_state, "tension": tension, "t": self.t}
-        if terminated or truncated:
-            info["metrics"] = self.episode_metrics(success)
-        return self._format(obs), reward, terminated, truncated, info
+        self.book.record(tensions, self.human.q, self._track(), events)
+        success, terminated, truncated = self.book.outcome(st.human, np.asarray(self.scenario.goal)[None], events,
+                                                           np.array([self.t]), np.array([self.time_limit]))
+        terms = self.book.reward_terms(tensions, q_before, events, success)
+        reward = float(sum(terms.values())[0])
+        reached, ended = bool(success[0]), bool(terminated[0] or truncated[0])
+        info: dict[str, Any] = {
+            # "success" only on the step that reaches the goal
+            "reward_terms": {key: float(v[0]) for key, v in terms.items() if key != "success" or reached},
+            "human_state": self.human_state, "tension": tension, "t": self.t,
+        }
+        if ended:
+            info["metrics"] = self.episode_metrics(reached)
+        return self._format(obs), reward, bool(terminated[0]), bool(truncated[0]), info
 
     def set_estimator_human_params(self, alpha: float, beta: float) -> None:
         """Give the UKF's walking model identified alpha, beta (a controller's ``human_params``)."""
@@ -234,15 +228,15 @@ class GuideEnv(gym.Env):
         points = pb.getContactPoints(bodyA=body, physicsClientId=self.client)
         return any(cp[2] in self._wall_ids and cp[8] <= 0.0 for cp in points)
 
-    def _check_contacts(self) -> dict[str, bool]:
+    def _check_contacts(self) -> dict[str, np.ndarray]:
+        """This step's contact events, (1,) bools as the book takes them."""
         pb.performCollisionDetection(physicsClientId=self.client)
         robot_hit, human_hit = self._touches_wall(self.robot.footprint), self._touches_wall(self.human_body)
         pose, human = np.array([self.robot.pose()]), self.world.state.human[:1]
         human_hit = human_hit or bool(G.robot_human_contact(pose, human, self.cfg.robot, self.cfg.human.radius)[0])
         rope = bool(G.segments_blocked(self._grids, 0, np.array([self._fixed_point()]), human)[0])
-        for key, hit in (("human_collisions", human_hit), ("robot_collisions", robot_hit), ("rope_contacts", rope)):
-            self._counters[key] += int(hit)
-        return {"human_collision": human_hit, "robot_collision": robot_hit, "rope_contact": rope}
+        return {"human_collision": np.array([human_hit]), "robot_collision": np.array([robot_hit]),
+                "rope_contact": np.array([rope])}
 
     # ------------------------------------------------------- observation
     def measure(self, noise: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -275,14 +269,13 @@ class GuideEnv(gym.Env):
 
     # ------------------------------------------------------ reward, metrics
     def _track(self) -> np.ndarray:
-        return self.world.state.human[0] - self.human.sway_offset[0]
+        """The person's walked track (1, 2): the body less the gait's sway."""
+        return self.world.state.human - self.human.sway_offset
 
     def _record(self) -> None:
+        """Log what only GuideDog-v0 logs; the book logs force, track and q."""
         log = self._log
         log["t"].append(self.t)
-        log["force"].append(self.traction.tension)
-        log["track"].append(self._track())
-        log["q"].append(self.human_state)
         log["robot"].append(self.robot.pose())
         log["human"].append(self.human_xy.copy())
         log["string"].append(self.traction.string_length)
@@ -291,59 +284,15 @@ class GuideEnv(gym.Env):
         log["est_mean"].append(mean)
         log["est_cov"].append(cov)
 
-    def _reward_terms(self, tension: float, q_before: int, events: dict[str, bool]) -> dict[str, float]:
-        r, log = self.cfg.reward, self._log
-        s_new = self.path.project(self._track(), hint_s=self._path_s)
-        progress = (s_new - self._path_s) / self.path.length
-        self._path_s = s_new
-        f_dot = (log["force"][-1] - log["force"][-2]) / self.dt
-        heading_rate = self._heading_rate() if self.human_state or q_before else 0.0
-        w = self.dt / self._ref_time
-        return {
-            "progress": r.progress * progress,
-            "force_rate": -r.force_rate * (f_dot / r.force_rate_scale) ** 2 * w,
-            "heading_rate": -r.heading_rate * (heading_rate / r.heading_rate_scale) ** 2 * w,
-            "over_fmax": -r.over_fmax * float(tension > self.cfg.human.F_max) * w,
-            "state_change": -r.state_change * float(self.human_state != q_before),
-            "collision": -r.collision * float(events["human_collision"] or events["robot_collision"]),
-            "rope_contact": -r.rope_contact * float(events["rope_contact"]),
-        }
-
-    def _heading_rate(self) -> float:
-        """Heading rate from the walked track, sampled once per human step as the metric is."""
-        n = self.human.steps_per_decision
-        track = self._log["track"]
-        if len(track) <= n or (len(track) - 1) % n:
-            return 0.0
-        step = track[-1] - track[-1 - n]
-        if np.linalg.norm(step) < MIN_HUMAN_STEP:
-            return 0.0
-        heading = math.atan2(step[1], step[0])
-        d = wrap_trig(heading - self._heading)
-        self._heading = heading
-        # Spread over the ticks of the step so the per-tick cost integrates to the metric.
-        return d / self.cfg.human.step_T
-
     def episode_metrics(self, success: bool) -> dict[str, float]:
         """docs/design.md's metrics from ground truth; the heading from the walked track once per human step."""
-        log, n, dt = self._log, self.human.steps_per_decision, self.dt
-        force, q, track = np.array(log["force"]), np.array(log["q"]), np.array(log["track"])
-        return M.EpisodeMetrics(
-            F_dot_rms=M.f_dot_rms(force, dt),
-            theta_dot_rms=M.theta_dot_rms(track[::n], n * dt, q[::n], MIN_HUMAN_STEP),
-            t_over_Fmax=M.t_over_fmax(force, dt, self.cfg.human.F_max),
-            n_state_changes=M.n_state_changes(q),
-            success=success,
-            time_to_goal=self.t if success else float("nan"),
-            **self._counters,
-        ).as_dict()
+        return self.book.episode_metrics(0, success, self.t).as_dict()
 
     @property
     def episode_log(self) -> dict[str, np.ndarray]:
         """Ground-truth series of the episode so far, at the control rate (for plots and evaluation)."""
-        log = {k: np.array(v) for k, v in self._log.items()}
-        log["path"] = self.path.points[:, :2]
-        return log
+        extra = {k: np.array(self._log[k]) for k in EXTRA_LOGS}
+        return {"t": np.array(self._log["t"]), **self.book.series(0), **extra, "path": self.path.points[:, :2]}
 
     # ------------------------------------------------------------ render
     def render(self):

@@ -35,10 +35,10 @@ from gymnasium.vector.utils import batch_space
 from tqdm import tqdm
 
 from guide_env import grid_sensing as G
-from guide_env import metrics as M
 from guide_env.config import EnvConfig, load_env_config
 from guide_env.controller import ActionScale, ScenarioInfo
-from guide_env.env import MIN_HUMAN_STEP, robot_start
+from guide_env.env import robot_start
+from guide_env.episode import EpisodeBook, rope_direction
 from guide_env.human import HumanBatch, HumanParams
 from guide_env.noise import NoiseBank, step_layout
 from guide_env.observation import FLAT_KEYS, ObservationBatch, observation_space
@@ -83,7 +83,8 @@ class GuideDogVecEnv(VectorEnv):
         self.noise = NoiseBank(n, step_layout(cfg, self.world.loop_reads_per_step))
         self.observer = ObservationBatch(cfg, self.paths, self.goals, n, self.dt, privileged=cfg.privileged)
         self.time_limit = np.array([cfg.episode.limit_for(p.length) for p in self.reference_paths])
-        self._max_steps = int(math.ceil(self.time_limit.max() / self.dt)) + 2
+        self.book = EpisodeBook(cfg, self.paths, n=n, max_steps=int(math.ceil(self.time_limit.max() / self.dt)) + 2,
+                                steps_per_decision=self.people.steps_per_decision)
         self._env_rngs: list[np.random.Generator | None] = [None] * n
         self.which = np.zeros(n, dtype=np.int64)  # each env's world
         self.episode_seed = np.zeros(n, dtype=np.int64)
@@ -129,16 +130,8 @@ class GuideDogVecEnv(VectorEnv):
         for i, s in enumerate(seeds):
             if s is not None or self._env_rngs[i] is None:
                 self._env_rngs[i], _ = seeding.np_random(s)
-        idx = np.arange(n)
-        self._counters = {k: np.zeros(n, dtype=np.int64) for k in ("human_collisions", "robot_collisions", "rope_contacts")}
-        self._log_force = np.zeros((n, self._max_steps))
-        self._log_q = np.zeros((n, self._max_steps), dtype=np.int64)
-        self._log_track = np.zeros((n, self._max_steps, 2))
-        self._k = np.zeros(n, dtype=np.int64)
         self.t = np.zeros(n)
-        self._path_s = np.zeros(n)
-        self._heading = np.zeros(n)
-        obs = self._reset_envs(idx, seeds)
+        obs = self._reset_envs(np.arange(n), seeds)
         self._needs_reset = False
         return obs, {"episode_seed": self.episode_seed.copy()}
 
@@ -155,12 +148,8 @@ class GuideDogVecEnv(VectorEnv):
         phase = np.array([human_rngs[i].uniform(0, 2 * math.pi) for i in idx.tolist()])
         self.people.reset(idx, people, phase)
         self.world.reset(idx, self.robot_starts[w], self.human_starts[w, :2])
-        self._heading[idx] = self.human_starts[w, 2]
-        for a in (self.t, self._path_s, self._k, self._log_force,
-                  self._log_q, self._log_track, *self._counters.values()):
-            a[idx] = 0
-        self._ref_time = np.maximum(self.paths.length[self.which] / 0.5, 1.0)
-        self._log_track[idx, 0] = self.human_starts[w, :2]
+        self.t[idx] = 0
+        self.book.reset(idx, w, self._track()[idx], self.human_starts[w, 2])
         return self._observe(idx, self.noise.take(idx), first=True)
 
     # ------------------------------------------------------------------ step
@@ -177,30 +166,24 @@ class GuideDogVecEnv(VectorEnv):
         self.world.apply_command(self.scale.to_command(a), self.dt)
         tension = self.world.step(noise["load_cell"]).copy()
         self.t += self.dt
-        # The person walks towards the pull as seen from their walked track (GuideDog-v0).
         anchor = fixed_points(st.base, cfg.robot.d_cf)
-        rope_vec = self._track() - anchor
-        d = np.hypot(rope_vec[:, 0], rope_vec[:, 1])
-        rope_dir = np.where(d[:, None] > 1e-9, -rope_vec / np.maximum(d, 1e-9)[:, None], 0.0)
         q_before = self.people.q.copy()
-        st.human_velocity = self.people.step(tension, rope_dir, noise["heading"][:, 0], noise["hesitation"][:, 0])
+        st.human_velocity = self.people.step(tension, rope_direction(self._track(), anchor), noise["heading"][:, 0],
+                                             noise["hesitation"][:, 0])
         events = self._contacts(anchor)
         obs = self._observe(all_envs, noise)
-        self._record(tension)
-        terms = self._reward_terms(tension, q_before, events)
-        success = np.hypot(*(st.human - self.goals[self.which]).T) < cfg.episode.goal_tolerance
-        collided = events["human_collision"] | events["robot_collision"]
-        terminated = success | collided | (events["rope_contact"] & cfg.episode.end_on_rope_contact)
-        terms["success"] = np.where(success, cfg.reward.success, 0.0)
+        self.book.record(tension, self.people.q, self._track(), events)
+        success, terminated, truncated = self.book.outcome(st.human, self.goals[self.which], events, self.t,
+                                                           self.time_limit[self.which])
+        terms = self.book.reward_terms(tension, q_before, events, success)
         reward = sum(terms.values())
-        truncated = ~terminated & (self.t >= self.time_limit[self.which] - 1e-9)
         info: dict[str, Any] = {"reward_terms": terms, "human_state": self.people.q.copy(), "tension": tension,
                                 "t": self.t.copy()}
         done = np.flatnonzero(terminated | truncated)
         if len(done):
             info["final_obs"] = obs.copy()
             info["_final_obs"] = terminated | truncated
-            info["final_info"] = {"metrics": self._metrics(done, success), "episode_seed": self.episode_seed.copy(),
+            info["final_info"] = {"metrics": self.book.metrics(done, success, self.t), "episode_seed": self.episode_seed.copy(),
                                   "scenario": np.array([sc.name for sc in self.scenarios])[self.which],
                                   "_metrics": info["_final_obs"].copy()}
             info["_final_info"] = info["_final_obs"].copy()
@@ -217,8 +200,6 @@ class GuideDogVecEnv(VectorEnv):
         human_hit = G.human_wall_contact(self.grids, m, st.human, cfg.human.radius)
         human_hit |= G.robot_human_contact(pose, st.human, cfg.robot, cfg.human.radius)
         rope = G.segments_blocked(self.grids, m, anchor, st.human)
-        for key, hit in (("human_collisions", human_hit), ("robot_collisions", robot_hit), ("rope_contacts", rope)):
-            self._counters[key] += hit
         return {"human_collision": human_hit, "robot_collision": robot_hit, "rope_contact": rope}
 
     # ------------------------------------------------------- observation
@@ -247,60 +228,6 @@ class GuideDogVecEnv(VectorEnv):
     def set_estimator_human_params(self, alpha: float, beta: float, envs: np.ndarray | None = None) -> None:
         """Give the UKF's walking model of ``envs`` (default all) identified alpha, beta (a controller's ``human_params``)."""
         self.observer.ukf.set_human_params(alpha, beta, envs)
-
-    # ------------------------------------------------------ reward, metrics
-    def _record(self, tension: np.ndarray) -> None:
-        self._k += 1
-        rows, k = np.arange(self.num_envs), self._k
-        self._log_force[rows, k] = tension
-        self._log_q[rows, k] = self.people.q
-        self._log_track[rows, k] = self._track()
-
-    def _reward_terms(self, tension: np.ndarray, q_before: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        r, rows, k, m = self.cfg.reward, np.arange(self.num_envs), self._k, self.which
-        s_new = self.paths.project(m, self._log_track[rows, k], self._path_s)
-        progress = (s_new - self._path_s) / self.paths.length[m]
-        self._path_s = s_new
-        f_dot = (self._log_force[rows, k] - self._log_force[rows, k - 1]) / self.dt
-        heading_rate = self._heading_rate(q_before)
-        w = self.dt / self._ref_time
-        return {
-            "progress": r.progress * progress,
-            "force_rate": -r.force_rate * (f_dot / r.force_rate_scale) ** 2 * w,
-            "heading_rate": -r.heading_rate * (heading_rate / r.heading_rate_scale) ** 2 * w,
-            "over_fmax": -r.over_fmax * (tension > self.cfg.human.F_max) * w,
-            "state_change": -r.state_change * (self.people.q != q_before),
-            "collision": -r.collision * (events["human_collision"] | events["robot_collision"]),
-            "rope_contact": -r.rope_contact * events["rope_contact"],
-        }
-
-    def _heading_rate(self, q_before: np.ndarray) -> np.ndarray:
-        """GuideDog-v0's heading rate: from the walked track once per human step, while walking."""
-        n, rows, k = self.people.steps_per_decision, np.arange(self.num_envs), self._k
-        due = ((self.people.q == 1) | (q_before == 1)) & (k >= n) & (k % n == 0)
-        step = self._log_track[rows, k] - self._log_track[rows, np.maximum(k - n, 0)]
-        due &= np.hypot(step[:, 0], step[:, 1]) >= MIN_HUMAN_STEP
-        heading = np.arctan2(step[:, 1], step[:, 0])
-        d = np.arctan2(np.sin(heading - self._heading), np.cos(heading - self._heading))  # geometry.wrap_trig
-        self._heading = np.where(due, heading, self._heading)
-        return np.where(due, d / self.cfg.human.step_T, 0.0)
-
-    def _metrics(self, done: np.ndarray, success: np.ndarray) -> dict[str, np.ndarray]:
-        """docs/design.md's metrics (guide_env.metrics) of the envs ``done``, NaN elsewhere."""
-        n, dt = self.people.steps_per_decision, self.dt
-        out = {key: np.full(self.num_envs, np.nan) for key in (*M.METRIC_KEYS, "success", "time_to_goal", *self._counters)}
-        for i in done.tolist():
-            k = self._k[i] + 1
-            force, q, track = self._log_force[i, :k], self._log_q[i, :k], self._log_track[i, :k]
-            row = M.EpisodeMetrics(
-                F_dot_rms=M.f_dot_rms(force, dt), theta_dot_rms=M.theta_dot_rms(track[::n], n * dt, q[::n], MIN_HUMAN_STEP),
-                t_over_Fmax=M.t_over_fmax(force, dt, self.cfg.human.F_max), n_state_changes=M.n_state_changes(q),
-                success=bool(success[i]), time_to_goal=float(self.t[i]) if success[i] else float("nan"),
-                **{key: int(c[i]) for key, c in self._counters.items()},
-            ).as_dict()
-            for key, value in row.items():
-                out[key][i] = value
-        return out
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: no PyBullet client, no worker processes."""
