@@ -1,15 +1,15 @@
 """The MPC's envelope in narrow spaces: 90-degree bends and doors off the side of a corridor.
 
 For each width pair (bends: corridor in x corridor out; doors: corridor x door), and for the rest
-of the narrow suite, it runs the MPC on population humans and prints, as JSON and as three
-tables, the success rate, the mean time to goal over the successes, the state changes and the
+of the narrow suite, it runs the MPC (or each of ``--controllers``) on population humans and
+prints, as JSON and as tables (the two grids per controller, one suite table), the success rate, the mean time to goal over the successes, the state changes and the
 stops (planned and safe) per episode; the suite's table adds F_dot_rms over the planned stops'
 manoeuvres beside the rest of the route's.
 ``--certify`` adds the fewest stops the robot-checked A* finds for the route (none where the
 env's own search passes; else its stop edges at a prohibitive cost, so it stops only where it
 must) and whether the route needs gentle pulls, for the MPC's stops to be compared against.
 
-Run: ``.venv/bin/python bench/narrow_envelope.py [--seeds 4] [--workers 2] [--certify]``.
+Run: ``.venv/bin/python bench/narrow_envelope.py [--seeds 4] [--workers 2] [--certify] [--controllers mpc,ppo]``.
 Episodes are appended to ``OUT/episodes.jsonl`` as they finish; a second run resumes (``--fresh``
 starts over, as it must after a change to the code). OUT/summary.json and OUT/summary.md hold the result.
 """
@@ -51,6 +51,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--seeds", type=int, default=4, help="population-human episodes per case, seeds 0.. (default 4)")
     ap.add_argument("--workers", type=int, default=2, help="parallel episodes (default 2)")
     ap.add_argument("--cases", default=None, help="comma-separated subset of the cases (default: all 33)")
+    ap.add_argument("--controllers", default="mpc",
+                    help="comma-separated controllers of agents/registry.py; NAME:PATH loads a model (default mpc)")
     ap.add_argument("--certify", action="store_true", help="also the fewest stops the A* finds per case")
     ap.add_argument("--out", type=Path, default=Path("results/narrow_envelope"), help="output folder")
     ap.add_argument("--fresh", action="store_true", help="discard the episodes already in --out")
@@ -60,6 +62,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     unknown = [c for c in args.case_list if c not in all_cases]
     if unknown:
         ap.error(f"unknown case(s) {unknown}; the cases are {', '.join(all_cases)}")
+    args.controller_list = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    from agents.registry import REGISTRY
+
+    bad = [c for c in args.controller_list if c.partition(":")[0] not in REGISTRY]
+    if bad or not args.controller_list:
+        ap.error(f"unknown controller(s) {bad}; name some of {', '.join(REGISTRY)}")
     if args.seeds < 1 or args.workers < 1:
         ap.error("--seeds and --workers must be >= 1")
     if args.out.exists() and not args.out.is_dir():
@@ -67,18 +75,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
-def run_case(job: tuple[str, int]) -> dict:
-    """One MPC episode; its outcome as a JSON-ready dict."""
+def run_case(job: tuple[str, str, int]) -> dict:
+    """One episode of a controller; its outcome as a JSON-ready dict."""
     from agents.evaluation import run_episode
 
     from guide_env.config import load_env_config
 
-    case, seed = job
-    r = run_episode("mpc", seed, {"scenario": case})
+    controller, case, seed = job
+    r = run_episode(controller, seed, {"scenario": case})
     m, stats = r.metrics, r.controller_stats or {}
     dt = 1.0 / load_env_config().rates.control_hz
-    manoeuvre, rest = force_rate_split(r.series["force"], r.series["planned_stop"], dt)
-    return {"case": case, "seed": seed, "success": bool(m["success"]), "time_to_goal": float(m["time_to_goal"]),
+    stopped = r.series.get("planned_stop", np.zeros(len(r.series["force"]) - 1))  # only the MPC plans stops
+    manoeuvre, rest = force_rate_split(r.series["force"], stopped, dt)
+    return {"controller": controller, "case": case, "seed": seed, "success": bool(m["success"]), "time_to_goal": float(m["time_to_goal"]),
             "n_state_changes": float(m["n_state_changes"]), "stops": float(stats.get("safe_stops", 0) + stats.get("planned_stops", 0)),
             "planned_stops": float(stats.get("planned_stops", 0)),
             "human_collisions": float(m["human_collisions"]), "rope_contacts": float(m["rope_contacts"]),
@@ -124,13 +133,14 @@ def fewest_stops(case: str) -> tuple[int, bool] | None:
         return None
 
 
-def load_done(path: Path) -> dict[tuple[str, int], dict]:
+def load_done(path: Path) -> dict[tuple[str, str, int], dict]:
     done = {}
     if path.exists():
         for line in path.read_text().splitlines():
             try:
                 d = json.loads(line)
-                done[(d["case"], int(d["seed"]))] = d
+                d.setdefault("controller", "mpc")  # logs written before --controllers
+                done[(d["controller"], d["case"], int(d["seed"]))] = d
             except (json.JSONDecodeError, KeyError, TypeError, ValueError):
                 continue  # a torn last line: that episode runs again
     return done
@@ -176,18 +186,32 @@ def _certified(s: dict) -> str:
     return f" (A*: {s['fewest_stops']}{', gentle' if s.get('gentle') else ''})"
 
 
-def _suite_row(case: str, s: dict | None) -> str:
+def _suite_row(case: str, controller: str, s: dict | None) -> str:
     if s is None or not s["n"]:
-        return f"| {case} | - | - | - | - | - | - |"
+        return f"| {case} | {controller} | - | - | - | - | - | - | - |"
     t = "-" if math.isnan(s["time_to_goal"]) else f"{s['time_to_goal']:.0f} s"
     rate = (lambda v: "-" if math.isnan(v) else f"{v:.1f}")
-    return (f"| {case} | {s['success']:.2f} / {t} | {s['human_collisions']} / {s['rope_contacts']} | "
+    return (f"| {case} | {controller} | {s['success']:.2f} / {t} | {s['human_collisions']} / {s['rope_contacts']} | "
             f"{s['n_state_changes']:.1f} | {rate(s['planned_stops'])} planned, {s['stops']:.1f} in all{_certified(s)} | "
             f"{rate(s['F_dot_rms_manoeuvre'])} | {rate(s['F_dot_rms_rest'])} | {s['n']} |")
 
 
-def tables(summary: dict[str, dict], seeds: int) -> str:
-    lines = [f"MPC success rate / mean time to goal (successes), state changes and stops (planned and safe) per "
+def tables(summaries: dict[str, dict[str, dict]], seeds: int) -> str:
+    """The two grids of each controller's summary, then the narrow suite's table of them all."""
+    lines: list[str] = []
+    for controller, summary in summaries.items():
+        lines += _grids(controller, summary, seeds)
+    lines += ["", f"The narrow suite (paper_route_v2: evaluate.py). F_dot_rms (N/s) over the planned stops' manoeuvres "
+              f"(each stop and the {RESTART_S:.0f} s of pull after it) and over the rest of the route.", "",
+              "| scenario | controller | success / time | episodes with a collision / rope contact | state changes | stops | "
+              "F_dot_rms manoeuvre | F_dot_rms rest | n |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines += [_suite_row(case, controller, summary.get(case)) for case in NARROW_SUITE if case != "paper_route_v2"
+              for controller, summary in summaries.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _grids(controller: str, summary: dict[str, dict], seeds: int) -> list[str]:
+    lines = [f"{controller}: success rate / mean time to goal (successes), state changes and stops (planned and safe) per "
              f"episode (A*: the fewest stops a route the robot and rope can follow needs, gentle: only with "
              f"gentle pulls, the robot across the rope; none: it finds none), "
              f"episodes with a human collision or rope contact; {seeds} population seeds from 0 (n = {seeds} per "
@@ -200,12 +224,7 @@ def tables(summary: dict[str, dict], seeds: int) -> str:
               "| --- |" + " --- |" * len(DOOR_WIDTHS)]
     for c in DOOR_CORRIDORS:
         lines.append(f"| {c} m corridor | " + " | ".join(_cell(summary.get(f"side_door_{d}_{c}"), seeds) for d in DOOR_WIDTHS) + " |")
-    lines += ["", f"The narrow suite (paper_route_v2: evaluate.py). F_dot_rms (N/s) over the planned stops' manoeuvres "
-              f"(each stop and the {RESTART_S:.0f} s of pull after it) and over the rest of the route.", "",
-              "| scenario | success / time | episodes with a collision / rope contact | state changes | stops | "
-              "F_dot_rms manoeuvre | F_dot_rms rest | n |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    lines += [_suite_row(case, summary.get(case)) for case in NARROW_SUITE if case != "paper_route_v2"]
-    return "\n".join(lines) + "\n"
+    return lines + [""]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -216,8 +235,9 @@ def main(argv: list[str] | None = None) -> int:
         log.unlink()
     done = load_done(log)
     # seed-major: an interrupted run has every case at its first seeds
-    jobs = [(c, s) for s in range(args.seeds) for c in args.case_list if (c, s) not in done]
-    rows = [d for (c, s), d in done.items() if c in args.case_list and s < args.seeds]
+    jobs = [(k, c, s) for s in range(args.seeds) for k in args.controller_list for c in args.case_list
+            if (k, c, s) not in done]
+    rows = [d for (k, c, s), d in done.items() if k in args.controller_list and c in args.case_list and s < args.seeds]
     try:
         with mp.get_context("spawn").Pool(args.workers) as pool, open(log, "a") as f:
             for row in tqdm(pool.imap_unordered(run_case, jobs), total=len(jobs), desc="episodes", unit="ep"):
@@ -229,7 +249,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\ninterrupted: finished episodes are saved in {log}; run again to resume", file=sys.stderr)
         return 130
     certified = {c: fewest_stops(c) for c in args.case_list} if args.certify else {}
-    summary = summarise(rows, args.case_list, certified)
+    summary = {k: summarise([r for r in rows if r["controller"] == k], args.case_list, certified)
+               for k in args.controller_list}
     atomic_write_text(args.out / "summary.json", json.dumps(summary, indent=1) + "\n")
     atomic_write_text(args.out / "summary.md", tables(summary, args.seeds))
     print(json.dumps(summary))

@@ -7,7 +7,7 @@
 # this section leaves out (target_kl), or sets to null, keeps SB3's default.
 GuideDog-v0:
   n_envs: 512
-  n_timesteps: 10000000
+  n_timesteps: 6000000
   policy: MlpPolicy
   n_steps: 64
   batch_size: 8192

@@ -110,7 +110,7 @@ def test_zoo_values_reach_ppo_as_given():
     kw = ppo_kwargs(cfg.ppo)
     assert set(kw) == {"n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learning_rate", "clip_range",
                        "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs"}
-    assert kw["n_steps"] == 1024 and isinstance(kw["n_steps"], int) and kw["clip_range"] == 0.2
+    assert kw["n_steps"] == 64 and isinstance(kw["n_steps"], int) and kw["clip_range"] == 0.2
 
 
 def test_only_worker_envs_ignore_ctrl_c():

@@ -48,11 +48,38 @@ def test_the_tables_show_each_cell_and_its_n():
              "rope_contacts": float(s == 1), "F_dot_rms": 9.0, "F_dot_rms_manoeuvre": 12.0, "F_dot_rms_rest": 8.0}
             for c in bench.cases() for s in range(2)]
     summary = bench.summarise(rows[:-1], bench.cases(), {"u_turn": (1, True), "bend_1.0_1.0": None})
-    text = bench.tables(summary, 2)
+    text = bench.tables({"mpc": summary}, 2)
     assert "| from 1.0 | 0.50 / 20 s, 6.0 changes, 2.0 stops, 1 with a rope contact |" in text
-    assert "| u_turn | 0.50 / 20 s | 0 / 1 | 6.0 | 1.0 planned, 2.0 in all (A*: 1, gentle) | 12.0 | 8.0 | 2 |" in text
-    assert "| pillar_0.9 | 1.00 / 20 s | 0 / 0 | 6.0 | 1.0 planned, 2.0 in all | 12.0 | 8.0 | 1 |" in text
+    assert "| u_turn | mpc | 0.50 / 20 s | 0 / 1 | 6.0 | 1.0 planned, 2.0 in all (A*: 1, gentle) | 12.0 | 8.0 | 2 |" in text
+    assert "| pillar_0.9 | mpc | 1.00 / 20 s | 0 / 0 | 6.0 | 1.0 planned, 2.0 in all | 12.0 | 8.0 | 1 |" in text
     assert "| 0.50 / 20 s, 6.0 changes, 2.0 stops (A*: none), 1 with a rope contact |" in text
-    short = bench.tables(bench.summarise([r for r in rows if r["case"] != "bend_1.0_1.0" or r["seed"] == 0],
-                                         bench.cases(), {}), 2)
+    short = bench.tables({"mpc": bench.summarise([r for r in rows if r["case"] != "bend_1.0_1.0" or r["seed"] == 0],
+                                                 bench.cases(), {})}, 2)
     assert "(n = 1)" in short.split("| from 1.0 |")[1].split("\n")[0]
+
+
+def test_each_controller_has_its_grids_and_a_row_per_suite_case():
+    """With two controllers the suite table holds a row of each, next to each other, and each
+    has its own grids; an episode log written before --controllers counts as the MPC's."""
+    row = {"case": "u_turn", "seed": 0, "success": True, "time_to_goal": 30.0, "n_state_changes": 8.0, "stops": 1.0,
+           "planned_stops": 1.0, "human_collisions": 0.0, "rope_contacts": 0.0, "F_dot_rms": 9.0,
+           "F_dot_rms_manoeuvre": 12.0, "F_dot_rms_rest": 8.0}
+    learned = {**row, "success": False, "time_to_goal": math.nan, "planned_stops": 0.0, "F_dot_rms_manoeuvre": math.nan}
+    text = bench.tables({"mpc": bench.summarise([row], ["u_turn"], {}),
+                         "ppo": bench.summarise([learned], ["u_turn"], {})}, 1)
+    assert text.count("success rate / mean time to goal") == 2
+    assert "| u_turn | mpc | 1.00 / 30 s |" in text
+    assert "| u_turn | ppo | 0.00 / - | 0 / 0 | 8.0 | 0.0 planned, 1.0 in all | - | 8.0 | 1 |" in text
+    assert text.index("| u_turn | mpc |") < text.index("| u_turn | ppo |") < text.index("| pillar_0.9 | mpc |")
+
+
+def test_an_old_episode_log_is_the_mpcs(tmp_path):
+    log = tmp_path / "episodes.jsonl"
+    log.write_text('{"case": "u_turn", "seed": 2, "success": true}\n{"case": "u_turn", "se')
+    assert list(bench.load_done(log)) == [("mpc", "u_turn", 2)]
+
+
+def test_an_unknown_controller_is_refused(capsys):
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--controllers", "mpc,nosuch"])
+    assert "nosuch" in capsys.readouterr().err
