@@ -107,15 +107,19 @@ def stage_demos(run: Run) -> None:
 
 
 def _fresh_model(run: Run):
-    """A new PPO model on a single env (BC needs only the spaces) and its VecNormalize."""
+    """A new PPO model on a single env and its VecNormalize. BC needs only the spaces: the
+    single backend's env builds nothing before its first reset, the batched one plans every world."""
+    import dataclasses
+
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.ppo.algorithm import build_model
     from agents.ppo.config import normalize_kwargs
     from agents.ppo.scenario_mix import make_vec_env
 
-    vn = VecNormalize(make_vec_env(run.cfg, 1), **normalize_kwargs(run.cfg))
-    return build_model(run.cfg, vn), vn
+    cfg = dataclasses.replace(run.cfg, training=dataclasses.replace(run.cfg.training, backend="single", shield=False))
+    vn = VecNormalize(make_vec_env(cfg, 1), **normalize_kwargs(cfg))
+    return build_model(cfg, vn), vn
 
 
 def _clone(run: Run, policy, vn, demos, epochs: int, tag: str) -> dict[str, Any]:

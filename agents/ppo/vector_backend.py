@@ -56,7 +56,9 @@ class GuideDogSB3VecEnv(VecEnv):
                     "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
                     "metrics": {k: v[i].item() for k, v in final["metrics"].items()},
                     "episode_seed": int(final["episode_seed"][i]),
-                    "scenario_name": final["scenario"][i],
+                    # the training scenario, as ScenarioMixEnv names it: every office is random_office
+                    "scenario_name": str(final["scenario"][i]).partition(":")[0],
+                    "map": str(final["scenario"][i]),
                     "episode": {"r": float(self._returns[i]), "l": int(self._lengths[i])},
                 }
             self._returns[dones] = 0.0
