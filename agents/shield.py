@@ -10,17 +10,91 @@ still drag a stopped robot closer, so once a circle is inside the margin the shi
 it drops the part of the command towards the nearest wall point and any yaw rate swinging
 that circle towards it, and pushes (and turns) away in proportion to the intrusion. The
 force command is never changed: easing the pull is the policy's call.
+
+The check and the rollouts run in one compiled kernel, and ``ActionScale``'s action <-> command
+conversions in two more: a step's budget is a tenth of a millisecond. The kernels repeat the
+arithmetic of the NumPy implementation they replace (tests/agents/test_shield.py keeps it as
+their reference and checks that they decide as it does).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from guide_env.controller import ActionScale, ScenarioInfo
-from guide_env.geometry import body_circles, body_circles_batch
+from guide_env.geometry import body_circles
 from mpc_baseline.params import default_mpc_config
 
 FRACTIONS = np.array([1.0, 0.75, 0.5, 0.25, 0.0])
+
+
+@njit(cache=True)
+def _to_command(action: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``ActionScale.to_command`` of one action; ``scale`` = (vx_min, vx_max, vy_max, yaw_rate_max, force_max)."""
+    a = np.empty(4)
+    for j in range(4):
+        a[j] = min(max(action[j], -1.0), 1.0)
+    return np.array([a[0] * (scale[1] if a[0] >= 0.0 else -scale[0]), a[1] * scale[2], a[2] * scale[3],
+                     0.5 * (a[3] + 1.0) * scale[4]])
+
+
+@njit(cache=True)
+def _to_action(command: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``ActionScale.to_action`` of one command (float32)."""
+    vx, vy, w, f = command[0], command[1], command[2], command[3]
+    a = np.array([vx / scale[1] if vx >= 0.0 else vx / -scale[0], vy / scale[2], w / scale[3], 2.0 * f / scale[4] - 1.0])
+    out = np.empty(4, np.float32)
+    for j in range(4):
+        out[j] = min(max(a[j], -1.0), 1.0)
+    return out
+
+
+@njit(cache=True)
+def _clearance(field: np.ndarray, x0: float, y0: float, res: float, x: float, y: float) -> float:
+    """``OccupancyGrid.clearance`` of one point: its cell's value, 0 outside the map."""
+    gx, gy = (x - x0) / res, (y - y0) / res
+    if 0.0 <= gx < field.shape[1] and 0.0 <= gy < field.shape[0]:
+        return field[int(gy), int(gx)]
+    return 0.0
+
+
+@njit(cache=True)
+def _decide(pose: np.ndarray, v0: np.ndarray, command: np.ndarray, fractions: np.ndarray, step_change: np.ndarray,
+            steps: int, dt: float, offset: float, needed: float, field: np.ndarray, x0: float, y0: float,
+            res: float) -> tuple[int, int, float]:
+    """(fraction index, -1, 0) of the command to send; (-1, circle, its clearance) when a body
+    circle is already inside ``needed`` (the escape's inputs: the nearer circle, front on a tie)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    front = _clearance(field, x0, y0, res, pose[0] + offset * c, pose[1] + offset * s)
+    rear = _clearance(field, x0, y0, res, pose[0] - offset * c, pose[1] - offset * s)
+    if min(front, rear) < needed:
+        return (-1, 0, front) if front <= rear else (-1, 1, rear)
+    best, best_least = 0, -math.inf
+    v1, v = np.empty(3), np.empty(3)
+    for i in range(len(fractions)):
+        for j in range(3):
+            v1[j] = v0[j] + min(max(fractions[i] * command[j] - v0[j], -step_change[j]), step_change[j])
+        least, turned, zx, zy = math.inf, 0.0, 0.0, 0.0
+        for k in range(steps):  # step 0 runs at v1, then braking by step_change a step
+            for j in range(3):
+                m = max(abs(v1[j]) - k * step_change[j], 0.0)
+                v[j] = m if v1[j] > 0.0 else (-m if v1[j] < 0.0 else 0.0)
+            turned += v[2]
+            yaw = pose[2] + turned * dt
+            c, s = math.cos(yaw), math.sin(yaw)
+            zx += c * v[0] - s * v[1]  # the heading times (vx + i vy)
+            zy += c * v[1] + s * v[0]
+            x, y = pose[0] + zx * dt, pose[1] + zy * dt
+            least = min(least, _clearance(field, x0, y0, res, x + offset * c, y + offset * s),
+                        _clearance(field, x0, y0, res, x - offset * c, y - offset * s))
+        if least >= needed:
+            return i, -1, 0.0
+        if least > best_least:  # with none safe, the first of the clearest
+            best, best_least = i, least
+    return best, -1, 0.0
 
 
 class BrakingShield:
@@ -36,32 +110,33 @@ class BrakingShield:
         radius = default_mpc_config().geometry.for_robot(r).r_d if radius is None else radius
         self.grid, self.dt, self.offset = info.grid, info.dt, r.body_circle_offset
         self.scale = ActionScale.from_config(info.config)
+        sc = self.scale
+        self._scale = np.array([sc.vx_min, sc.vx_max, sc.vy_max, sc.yaw_rate_max, sc.force_max], dtype=float)
         self.needed, self.escape_gain = radius + margin, escape_gain
         self.step_change = np.asarray(r.accel_max, dtype=float) * info.dt
         # steps to brake from the fastest command on the slowest axis, plus the commanded step
         speeds = np.array([max(r.vx_max, -r.vx_min), r.vy_max, r.yaw_rate_max])
-        steps = 1 + int(np.ceil((speeds / self.step_change).max()))
-        self.braked = np.arange(steps)[None, :, None] * self.step_change  # step 0 runs at v1, then braking
+        self.steps = 1 + int(np.ceil((speeds / self.step_change).max()))
+        self._map = (np.ascontiguousarray(self.grid.clearance_field, dtype=float), *map(float, self.grid.origin),
+                     float(self.grid.resolution))
         self.interventions = 0
 
     def __call__(self, action: np.ndarray, observation: dict[str, np.ndarray]) -> np.ndarray:
         """The shielded env action (-1..1)^4 of ``action``, from the observation's pose and command state."""
-        command = self.scale.to_command(np.asarray(action, dtype=float))
+        command = _to_command(np.asarray(action, dtype=float), self._scale)
         # the env rate-limits its command state (the last entry of the history), not the velocity
         command[:3] = self.filter(observation["robot_pose"], observation["action_history"][-1], command)
-        return self.scale.to_action(command)
+        return _to_action(command, self._scale)
 
     def filter(self, pose: np.ndarray, current: np.ndarray, command: np.ndarray) -> np.ndarray:
         """The safe (vx, vy, yaw_rate) nearest ``command``, from ``pose`` (x, y, yaw) and the env's
         current (rate-limited) command ``current``."""
         pose, command = np.asarray(pose, float), np.asarray(command, float)[:3]
-        circles = self.grid.clearance(body_circles(pose[0], pose[1], pose[2], self.offset))
-        if circles.min() < self.needed:
+        best, circle, clearance = _decide(pose, np.asarray(current, float)[:3], command, FRACTIONS, self.step_change,
+                                          self.steps, self.dt, self.offset, self.needed, *self._map)
+        if best < 0:
             self.interventions += 1
-            return self._escape(pose, command, int(np.argmin(circles)), float(circles.min()))
-        clearance = self._clearances(pose, np.asarray(current, float)[:3], FRACTIONS[:, None] * command)
-        safe = clearance >= self.needed
-        best = int(np.argmax(safe)) if safe.any() else int(np.argmax(clearance))  # else: the least bad
+            return self._escape(pose, command, circle, clearance)
         self.interventions += int(best > 0)
         return FRACTIONS[best] * command
 
@@ -81,12 +156,3 @@ class BrakingShield:
         w = command[2] if k * command[2] * n[1] > 0.0 else 0.0
         w += k * np.sign(n[1]) * self.escape_gain * intrusion / self.offset
         return np.array([v[0], v[1], w])
-
-    def _clearances(self, pose: np.ndarray, v0: np.ndarray, targets: np.ndarray) -> np.ndarray:
-        """Least body-circle clearance along each target's command-then-brake trajectory."""
-        v1 = v0 + np.clip(targets - v0, -self.step_change, self.step_change)  # (C, 3)
-        v = np.sign(v1)[:, None, :] * np.maximum(np.abs(v1)[:, None, :] - self.braked, 0.0)  # (C, K, 3)
-        yaw = pose[2] + np.cumsum(v[..., 2], axis=1) * self.dt
-        heading = np.exp(1j * yaw)  # positions and headings as complex numbers: fewer array operations
-        z = complex(pose[0], pose[1]) + np.cumsum(heading * (v[..., 0] + 1j * v[..., 1]), axis=1) * self.dt
-        return self.grid.clearance(body_circles_batch(np.stack([z.real, z.imag], axis=-1), yaw, self.offset)).min(axis=(1, 2))

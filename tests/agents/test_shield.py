@@ -13,7 +13,8 @@ from agents.ppo import ScenarioMixEnv
 from agents.shield import FRACTIONS, BrakingShield
 from guide_env.config import load_env_config
 from guide_env.controller import ScenarioInfo
-from guide_env.geometry import body_circles
+from guide_env.geometry import body_circles, body_circles_batch
+from guide_env.maps import OccupancyGrid
 from guide_env.robot import KinematicLaikago
 from guide_env.scenarios import load_scenario
 from mpc_baseline.params import default_mpc_config
@@ -176,3 +177,78 @@ def test_a_circle_crabbing_along_a_wall_turns_away_from_it(shield_factory):
     pose = np.array([5.0, 1.3, -0.8])  # heading into the wall at y = 1.0, front circle inside the margin
     safe = shield.filter(pose, np.zeros(3), np.array([0.3, 0.3, -0.5]))
     assert safe[2] > 0.0  # the commanded clockwise turn would swing the front circle into the wall
+
+
+class _NumpyShield(BrakingShield):
+    """The NumPy implementation the compiled kernels replaced: the reference for their decisions.
+    ``outcome`` names the branch its last ``filter`` took."""
+
+    outcome = ""
+
+    def __call__(self, action: np.ndarray, observation: dict[str, np.ndarray]) -> np.ndarray:
+        command = self.scale.to_command(np.asarray(action, dtype=float))
+        command[:3] = self.filter(observation["robot_pose"], observation["action_history"][-1], command)
+        return self.scale.to_action(command)
+
+    def filter(self, pose: np.ndarray, current: np.ndarray, command: np.ndarray) -> np.ndarray:
+        pose, command = np.asarray(pose, float), np.asarray(command, float)[:3]
+        circles = self.grid.clearance(body_circles(pose[0], pose[1], pose[2], self.offset))
+        if circles.min() < self.needed:
+            self.interventions += 1
+            self.outcome = "escape"
+            return self._escape(pose, command, int(np.argmin(circles)), float(circles.min()))
+        clearance = self._clearances(pose, np.asarray(current, float)[:3], FRACTIONS[:, None] * command)
+        safe = clearance >= self.needed
+        best = int(np.argmax(safe)) if safe.any() else int(np.argmax(clearance))
+        self.interventions += int(best > 0)
+        self.outcome = ("whole" if best == 0 else "cut") if safe.any() else "least bad"
+        return FRACTIONS[best] * command
+
+    def _clearances(self, pose: np.ndarray, v0: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        braked = np.arange(self.steps)[None, :, None] * self.step_change
+        v1 = v0 + np.clip(targets - v0, -self.step_change, self.step_change)
+        v = np.sign(v1)[:, None, :] * np.maximum(np.abs(v1)[:, None, :] - braked, 0.0)
+        yaw = pose[2] + np.cumsum(v[..., 2], axis=1) * self.dt
+        heading = np.exp(1j * yaw)
+        z = complex(pose[0], pose[1]) + np.cumsum(heading * (v[..., 0] + 1j * v[..., 1]), axis=1) * self.dt
+        return self.grid.clearance(body_circles_batch(np.stack([z.real, z.imag], axis=-1), yaw, self.offset)).min(axis=(1, 2))
+
+
+def _poses_near_walls(grid: OccupancyGrid, rng: np.random.Generator, n: int) -> np.ndarray:
+    """n poses (x, y, yaw) whose base centre lies in free space within 1 m of a wall."""
+    x0, x1, y0, y1 = grid.extent
+    poses = np.empty((0, 3))
+    while len(poses) < n:
+        xy = rng.uniform((x0, y0), (x1, y1), (4 * n, 2))
+        xy = xy[(grid.clearance(xy) > 0.0) & (grid.clearance(xy) < 1.0)]
+        poses = np.vstack([poses, np.column_stack([xy, rng.uniform(-math.pi, math.pi, len(xy))])])
+    return poses[:n]
+
+
+@pytest.mark.parametrize("name", ["corridor", "doorway", "l_turn", "random_office:3"])
+def test_the_compiled_shield_decides_as_the_numpy_one(name: str) -> None:
+    """On random poses near walls, rate-limited command states and commands (actions past the box
+    included), ``filter`` and ``__call__`` return the NumPy implementation's results and count the
+    same interventions, through every branch."""
+    scenario, cfg = load_scenario(name), load_env_config()
+    info = ScenarioInfo(scenario.name, scenario.grid, np.array(scenario.goal), None, cfg, DT)
+    shield, reference = BrakingShield(info), _NumpyShield(info)
+    rng = np.random.default_rng(0)
+    r = cfg.robot
+    low, high = np.array([r.vx_min, -r.vy_max, -r.yaw_rate_max]), np.array([r.vx_max, r.vy_max, r.yaw_rate_max])
+    seen: set[str] = set()
+    for pose in _poses_near_walls(scenario.grid, rng, 1500):
+        current, command = rng.uniform(low, high), rng.uniform(1.2 * low, 1.2 * high)
+        np.testing.assert_allclose(shield.filter(pose, current, command), reference.filter(pose, current, command),
+                                   rtol=0.0, atol=1e-12, err_msg=f"pose {pose}, current {current}, command {command}")
+        seen.add(reference.outcome)
+        history = np.zeros((cfg.episode.history, 4), np.float32)
+        history[-1, :3] = current
+        observation = {"robot_pose": pose.astype(np.float32), "action_history": history}
+        action = rng.uniform(-1.2, 1.2, 4).astype(np.float32)
+        sent = shield(action, observation)
+        assert sent.dtype == np.float32 and sent.shape == (4,)
+        np.testing.assert_allclose(sent, reference(action, observation), rtol=0.0, atol=1e-12)
+        seen.add(reference.outcome)
+    assert shield.interventions == reference.interventions
+    assert seen == {"whole", "cut", "least bad", "escape"}
