@@ -15,6 +15,7 @@ import numpy as np
 from guide_env.fileio import atomic_write
 
 PANELS = ("F_dot_rms", "theta_dot_rms", "t_over_Fmax", "n_state_changes", "success")
+MAX_SUCCESS_LINES = 6  # per-scenario success lines a panel's legend can still name; beyond, the overall rate
 
 
 def read_scalars(tb_dir: Path, name: str = "ppo") -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -44,6 +45,12 @@ def _smooth(v: np.ndarray, window: int = 9) -> np.ndarray:
     return np.convolve(padded, kernel, mode="valid")
 
 
+def _success_tags(series: dict[str, tuple[np.ndarray, np.ndarray]]) -> list[str]:
+    """Success per training scenario, or over all of them when there are too many to tell apart."""
+    per_scenario = [t for t in series if t.startswith("episode/success_")]
+    return per_scenario if len(per_scenario) <= MAX_SUCCESS_LINES else ["episode/success"]
+
+
 def plot_learning_curves(run_dir: str | Path, out: str | Path | None = None, name: str = "ppo") -> Path:
     """Draw the curves of PPO run ``name`` (ppo or ppo_scratch) into ``out`` (default
     RUN/NAME_learning_curves.png); returns the path."""
@@ -58,11 +65,11 @@ def plot_learning_curves(run_dir: str | Path, out: str | Path | None = None, nam
         raise ValueError(f"{run_dir / 'tb'}: no finished {name} episodes logged yet (run train.py --stage ppo first)")
     fig, axes = plt.subplots(1, len(PANELS), figsize=(4 * len(PANELS), 3.6))
     for ax, key in zip(axes, PANELS):
-        tags = [t for t in series if t.startswith("episode/success_")] if key == "success" else [f"episode/{key}"]
+        tags = _success_tags(series) if key == "success" else [f"episode/{key}"]
         for tag in tags:
             if tag in series:
                 steps, v = series[tag]
-                label = tag.split("_", 1)[1] if key == "success" else "ppo"
+                label = tag.split("_", 1)[1] if tag.startswith("episode/success_") else "ppo"
                 ax.plot(steps, _smooth(v), lw=1.2, label=label)
         if not any(tag in series for tag in tags):  # comfort is logged for finished episodes only
             ax.text(0.5, 0.6, "no successful episode", ha="center", transform=ax.transAxes, color="0.4")

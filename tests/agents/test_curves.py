@@ -29,3 +29,13 @@ def test_no_episodes_yet_is_a_clear_error(tmp_path):
     (tmp_path / "tb").mkdir()
     with pytest.raises(ValueError, match="no finished ppo episodes"):
         plot_learning_curves(tmp_path)
+
+
+def test_many_training_scenarios_plot_the_overall_success():
+    """Seventeen scenarios' lines would bury the panel under its legend: it shows their overall rate."""
+    from agents.curves import MAX_SUCCESS_LINES, _success_tags
+
+    few = {f"episode/success_s{i}": None for i in range(MAX_SUCCESS_LINES)} | {"episode/success": None}
+    assert _success_tags(few) == [f"episode/success_s{i}" for i in range(MAX_SUCCESS_LINES)]
+    many = {f"episode/success_s{i}": None for i in range(17)} | {"episode/success": None}
+    assert _success_tags(many) == ["episode/success"]
