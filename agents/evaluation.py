@@ -84,7 +84,7 @@ def split_metrics(series: dict[str, np.ndarray], t_split: float, dt: float, f_ma
                   steps_per_decision: int) -> tuple[dict, dict]:
     """The four comfort metrics of the log before and after t_split (both keep the sample at
     t_split), computed as GuideEnv.episode_metrics does (the heading once per human step)."""
-    from guide_env.env import MIN_HUMAN_STEP
+    from guide_env.episode import MIN_HUMAN_STEP
 
     t, n = series["t"], steps_per_decision
     out = []

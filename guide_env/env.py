@@ -26,7 +26,6 @@ from gymnasium import spaces
 from guide_env import grid_sensing as G
 from guide_env.config import EnvConfig, load_env_config
 from guide_env.controller import ActionScale, ScenarioInfo
-from guide_env.episode import MIN_HUMAN_STEP as MIN_HUMAN_STEP  # re-exported
 from guide_env.episode import EpisodeBook, rope_direction
 from guide_env.geometry import base_from_fixed_point, body_circles, fixed_point
 from guide_env.human import HumanBatch, HumanParams
