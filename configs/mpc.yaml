@@ -83,7 +83,7 @@ route:                    # the reference path and the map points (Route, MapPoi
   robot_obstacle_radius: 1.5  # m ... this near the robot to stage 2
   human_clearance: 0.05   # m beyond r_h + r_d stage 2 keeps from the estimated person
   stop_cost: 2.0          # m: the A*'s stop edge where the chain cannot follow the env's path ...
-  stop_lead: 0.4          # m ... and the force eases down once the person is this close to a stop
+  stop_lead: 0.2          # m ... and the force eases down once the person is this close to a stop (their stopping distance)
 guidance:                 # stage 1 at 5 Hz, stage 2 tracking its plan (Guidance)
   plan_every: 4           # control steps per stage-1 plan (20 Hz / 4 = 5 Hz)
   ref_force: 22.0         # N: the reference path's speed is alpha*ref_force + beta ...
@@ -100,6 +100,7 @@ safe_stop:                # force eased down, robot repositioned (SafeStop, Sigh
   stop_force: 4.0         # N ... to this, below F_th: the person stands, the rope stays taut
   reposition_speed: 0.3   # m/s ...
   reposition_yaw_rate: 0.6  # rad/s ... of the repositioning
+  reposition_radial_speed: 0.1  # m/s the fixed point may move away from the person in a planned stop (the reel pays out within F_th)
   sight_lead: 2.0         # m: the sight pose pulls towards the farthest path point this near that the person can walk to straight
   sight_room: 0.1         # m of clearance beyond r_d + d_s that takes the first sight pose in preference order
   reposition_tolerance: 0.12  # m (and rad / 2) from the pose before plans resume ...

@@ -77,6 +77,9 @@ class SafeStopParams:
     stop_force: float  # N ... to this, below F_th: the person stands, the rope stays taut
     reposition_speed: float  # m/s ...
     reposition_yaw_rate: float  # ... and rad/s of the repositioning
+    # m/s the fixed point may move away from the person in a planned stop: the reel's force
+    # loop pays the string out with an error that grows with that speed; over F_th they walk
+    reposition_radial_speed: float
     # the robot repositions for a straight pull towards the farthest path point the person can
     # walk to in a line (their disk clear by r_h + half d_s), at most this far ahead (m)
     sight_lead: float
@@ -88,7 +91,8 @@ class SafeStopParams:
     retarget_distance: float
 
     def __post_init__(self) -> None:
-        _check("safe_stop", self, positive=("stop_force_rate", "reposition_speed", "reposition_yaw_rate"))
+        _check("safe_stop", self, positive=("stop_force_rate", "reposition_speed", "reposition_yaw_rate",
+                                               "reposition_radial_speed"))
 
 
 @dataclass(frozen=True)

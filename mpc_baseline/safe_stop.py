@@ -84,9 +84,25 @@ class SafeStop:
     def reference(self, pose: np.ndarray, human: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Stage 2's reference (M+1, 3) towards the target at the reposition speeds: a straight
         line, or, where that line passes the person or a wall, `robot_route` (yaw along it,
-        turning to the target's over its last half metre)."""
+        turning to the target's over its last half metre); in a planned stop, slowed so that the
+        fixed point moves away from the person at reposition_radial_speed at most.
+
+        At the reposition speed the reel paid the string out 8 N over the stop force as the
+        robot left a door it had passed the person through, and the person walked into the jamb."""
+        T = self.stage2.params.T
+        k = np.arange(self.stage2.params.M + 1) * T
+        ref = self._towards(pose, human, target, k)
+        if self.planned is None:
+            return ref
+        yaw = ref[:, 2]
+        fixed = ref[:, :2] - self.geometry.d_cf * np.column_stack([np.cos(yaw), np.sin(yaw)])
+        rate = float(np.diff(np.linalg.norm(fixed - human, axis=1)).max()) / T
+        limit = self.params.reposition_radial_speed
+        return ref if rate <= limit else self._towards(pose, human, target, k * (limit / rate))
+
+    def _towards(self, pose: np.ndarray, human: np.ndarray, target: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """`reference` at the full reposition speeds, at the times k (M+1,)."""
         p, g, M = self.params, self.geometry, self.stage2.params.M
-        k = np.arange(M + 1) * self.stage2.params.T
         keep = g.r_h + g.r_d + self.stage2.points.params.human_clearance
         if self.way is None and not self.straight_clear(pose, human, target, keep + 0.1):
             reach = self.planner.l_max + g.d_cf - 0.05

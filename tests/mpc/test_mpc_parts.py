@@ -322,6 +322,29 @@ def test_the_robot_holds_where_no_route_passes_the_person():
     assert np.linalg.norm(stop.reference(pose, human, aside)[-1, :2] - pose[:2]) > 0.1
 
 
+def test_the_repositioning_fixed_point_leaves_the_person_no_faster_than_the_reel_pays_out():
+    """In a planned stop, walking straight away from the standing person, the reference slows
+    to reposition_radial_speed; walking round them it keeps the reposition speed, and so does a
+    safe stop."""
+    sc = scene("corridor")
+    stop = sc.safe_stop(sc.route())
+    p, T, d_cf = sc.config.safe_stop, sc.config.robot.T, sc.geometry.d_cf
+    human = sc.path.point_at(1.0)  # the corridor runs along x
+    pose = np.array([*sc.path.point_at(2.0), 0.0])
+    away = pose + np.array([1.0, 0.0, 0.0])
+    stop.begin(0.0)
+    safe = stop.reference(pose, human, away)
+    assert np.linalg.norm(safe[1, :2] - pose[:2]) / T == pytest.approx(p.reposition_speed)
+    stop.begin(0.0, away)
+    ref = stop.reference(pose, human, away)
+    fixed = ref[:, :2] - d_cf * np.column_stack([np.cos(ref[:, 2]), np.sin(ref[:, 2])])
+    rate = np.diff(np.linalg.norm(fixed - human, axis=1)) / T
+    assert p.reposition_radial_speed < p.reposition_speed
+    assert rate.max() == pytest.approx(p.reposition_radial_speed, rel=1e-6)
+    across = stop.reference(pose, human, pose + np.array([0.0, 0.3, 0.0]))  # nearly round them
+    assert np.linalg.norm(across[1, :2] - pose[:2]) / T > p.reposition_radial_speed
+
+
 def test_the_sight_pose_never_turns_the_robot_from_the_way_on():
     """A person in a door mouth with the path turning beyond: the reposition pose faces the robot
     along the way on, not back (random_office 1000008 stood 130 s at the clearest such pose)."""

@@ -65,9 +65,9 @@ def test_the_planned_stop_brings_the_person_through_the_side_door(side_door_epis
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the repositioning robot pulls the rope over F_th: the reel does not pay out "
-                                        "ahead of it (the manoeuvre's target, not met yet)")
 def test_the_person_stands_while_the_robot_repositions(side_door_episode):
+    """The reel pays the string out as the robot leaves the person, within F_th (it failed while
+    the robot repositioned at 0.3 m/s whatever the rope's rate)."""
     _, _, modes, walking, tension = side_door_episode
     during = np.flatnonzero(modes == Mode.PLANNED_STOP)
     settled = during[during >= during[0] + 20]  # once the force is down
