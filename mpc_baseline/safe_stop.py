@@ -87,8 +87,9 @@ class SafeStop:
         turning to the target's over its last half metre); in a planned stop, slowed so that the
         fixed point moves away from the person at reposition_radial_speed at most.
 
-        At the reposition speed the reel paid the string out 8 N over the stop force as the
-        robot left a door it had passed the person through, and the person walked into the jamb."""
+        At the reposition speed (0.3 m/s) the reel lags the rope by 8 N over the stop force as the
+        robot leaves a door it has taken round the person: over F_th, the person walks on, towards
+        the door's jamb."""
         T = self.stage2.params.T
         k = np.arange(self.stage2.params.M + 1) * T
         ref = self._towards(pose, human, target, k)
