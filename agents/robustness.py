@@ -36,14 +36,20 @@ def _number(x: Any) -> float:
     return float(x) if isinstance(x, (int, float)) else float("nan")
 
 
+def _outcome(v: dict[str, Any]) -> tuple[str, str]:
+    """A cell's success rate and its "human collisions / stumbles", as the table and plot show them."""
+    return (format_number(v["success_rate"], 2),
+            f"{format_number(v['human_collisions'], 0)} / {format_number(v['stumbles'], 0)}")
+
+
 def matrix_table(matrix: dict[str, dict[str, dict[str, Any]]], models: list[str]) -> str:
     """The matrix as markdown: a cell is success rate, human collisions / stumbles, RCI (n episodes)."""
     lines = ["Robustness matrix: success rate, episodes' human collisions / stumbles, RCI (n episodes); each "
              "model's column is its own run (OUT/MODEL/summary.md).", "",
              "| controller | " + " | ".join(models) + " |", "| --- |" + " --- |" * len(models)]
     for c, row in matrix.items():
-        cells = [f"{format_number(v['success_rate'], 2)}, {format_number(v['human_collisions'], 0)} / {format_number(v['stumbles'], 0)}, "
-                 f"{format_number(v['rci'], 3)} (n = {format_number(v['episodes'], 0)})" for v in (row[m] for m in models)]
+        cells = [", ".join(_outcome(v)) + f", {format_number(v['rci'], 3)} (n = {format_number(v['episodes'], 0)})"
+                 for v in (row[m] for m in models)]
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -62,9 +68,7 @@ def plot_matrix(matrix: dict[str, dict[str, dict[str, Any]]], models: list[str],
     im = ax.imshow(np.ma.masked_invalid(rate), vmin=0.0, vmax=1.0, cmap="RdYlGn", aspect="auto")
     for i, c in enumerate(controllers):
         for j, m in enumerate(models):
-            v = matrix[c][m]
-            ax.text(j, i, f"{format_number(v['success_rate'], 2)}\n{format_number(v['human_collisions'], 0)} / {format_number(v['stumbles'], 0)}",
-                    ha="center", va="center", fontsize=8)
+            ax.text(j, i, "\n".join(_outcome(matrix[c][m])), ha="center", va="center", fontsize=8)
     ax.set_xticks(range(len(models)), models)
     ax.set_yticks(range(len(controllers)), controllers)
     ax.set_xlabel("human model")
